@@ -1,0 +1,41 @@
+# The two commands: `make demo` and `make test`. Each does its own set-up on a
+# fresh machine (virtual environment, pinned packages, release build of the
+# Rust extension) and is quick when nothing changed.
+
+VENV    := .venv
+PY      := $(VENV)/bin/python
+MATURIN := $(shell sed -n 's/.*"\(maturin==[^"]*\)".*/\1/p' pyproject.toml | head -n 1)
+RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml
+DEMO    := demo_out
+
+.PHONY: setup demo test clean
+
+setup: $(VENV)/.built
+
+$(PY):
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+
+$(VENV)/.maturin: pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet "$(MATURIN)"
+	touch $@
+
+# maturin develop installs the pinned dependencies (with the dev extras), builds
+# the native module in release mode and links the pure-Python packages editable.
+$(VENV)/.built: $(VENV)/.maturin pyproject.toml $(RUST_SOURCES)
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --extras dev --quiet
+	touch $@
+
+test: setup
+	cargo test --release
+	$(PY) -m pytest
+
+# Synthetic data -> train (quick preset) -> export the artifact -> closed-loop replay.
+demo: setup
+	@test -f $(DEMO)/data/joints.npy || $(VENV)/bin/hsarnn synth --out $(DEMO)/data
+	$(VENV)/bin/hsarnn train --model hsarnnst --data $(DEMO)/data --out $(DEMO)/run --preset quick --resume
+	$(VENV)/bin/hsarnn export $(DEMO)/run/checkpoint --out $(DEMO)/hsarnnst.safetensors
+	$(VENV)/bin/hsarnn replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --out $(DEMO)/replay
+
+clean:
+	rm -rf $(VENV) target $(DEMO)

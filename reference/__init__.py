@@ -1,0 +1,1 @@
+"""PyTorch reference of the deep-predictive-learning models SARNN, HSARNN, SARNNST and HSARNNST."""

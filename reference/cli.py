@@ -1,0 +1,97 @@
+"""The `hsarnn` console command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .config import MODEL_NAMES, PRESETS, ModelConfig, named_config, preset
+
+
+def _train(args: argparse.Namespace) -> None:
+    import torch
+
+    from .data import load_dataset
+    from .train import train
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available")
+    data = load_dataset(args.data)
+    _, _, joint_dim = data.shape
+    config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
+    cfg = preset(args.preset, epochs=args.epochs, seed=args.seed)
+    result = train(config, data, args.out, cfg, resume=args.resume, device=args.device)
+    print(json.dumps({"run_dir": str(result.run_dir.root), "epochs_run": result.epochs_run,
+                      "seconds_per_epoch": round(result.seconds_per_epoch, 3),
+                      "frames_per_second": round(result.frames_per_second, 1), "final_losses": result.final_losses}, indent=2))
+
+
+def _export(args: argparse.Namespace) -> None:
+    import numpy as np
+
+    from .artifact import save_artifact
+    from .model import DPLModel
+    from .train import load_checkpoint
+
+    ckpt = load_checkpoint(args.checkpoint)
+    model = DPLModel(ModelConfig.from_dict(ckpt["model_config"]))
+    model.load_state_dict(ckpt["model"])
+    save_artifact(model, np.asarray(ckpt["joint_bounds"], dtype=np.float32), args.out)
+    print(f"wrote {args.out} ({model.config.name}, epoch {ckpt['epoch']})")
+
+
+def _synth(args: argparse.Namespace) -> None:
+    from .data import save_dataset, synthetic_dataset
+
+    save_dataset(synthetic_dataset(args.sequences, args.steps, args.image_size, args.joints, args.seed), args.out)
+    print(f"wrote {args.out}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hsarnn", description="Deep predictive learning models for fast robot motion.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("train", help="train one model on an EIPL-layout dataset")
+    p.add_argument("--model", required=True, choices=MODEL_NAMES)
+    p.add_argument("--data", required=True, type=Path, help="dataset directory (images.npy, joints.npy, joint_bounds.npy, dataset.json)")
+    p.add_argument("--out", required=True, type=Path, help="run directory: checkpoint, metrics.jsonl, loss_curve.png")
+    p.add_argument("--preset", default="quick", choices=sorted(PRESETS))
+    p.add_argument("--epochs", type=int, help="override the preset's epoch count")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoint")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    p.set_defaults(func=_train)
+
+    p = sub.add_parser("export", help="write the single-file .safetensors artifact of a checkpoint")
+    p.add_argument("checkpoint", type=Path, help="RUN_DIR/checkpoint, or RUN_DIR")
+    p.add_argument("--out", required=True, type=Path)
+    p.set_defaults(func=_export)
+
+    p = sub.add_parser("synth", help="write a synthetic EIPL-layout dataset (a stand-in until the simulator exists)")
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--sequences", type=int, default=3)
+    p.add_argument("--steps", type=int, default=400)
+    p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--joints", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_synth)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, OSError) as err:  # DatasetError, ArtifactError, CheckpointError are ValueErrors
+        print(f"hsarnn {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""Typed configurations: the model family and the training presets."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from typing import Any, Literal
+
+MODEL_NAMES = ("sarnn", "hsarnn", "sarnnst", "hsarnnst")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Everything needed to rebuild a model; stored verbatim in the artifact.
+
+    Defaults follow EIPL's SARNN (ogata-lab/eipl) and DESIGN.md.
+    """
+
+    name: str = "sarnn"
+    joint_dim: int = 8
+    k_points: int = 5
+    image_size: tuple[int, int] = (64, 64)  # (height, width)
+    # Recurrent core. "lstm": SARNN's single LSTMCell of `hidden_dim` units.
+    # "hierarchical": Modality LSTMs of `modality_dim` units for points and
+    # joints, and a Union LSTM of `union_dim` units over them.
+    core: Literal["lstm", "hierarchical"] = "lstm"
+    hidden_dim: int = 50
+    modality_dim: int = 50
+    union_dim: int = 20
+    # Joint head. "linear": Linear(hidden -> D) + LeakyReLU, as SARNN.
+    # "softmax": the Softmax Transformation, D distributions over `st_bins`.
+    joint_head: Literal["linear", "softmax"] = "linear"
+    st_bins: int = 2000
+    st_margin: float = 0.05  # the bins span [-margin, 1 + margin]
+    st_sigma: float = 0.01  # target width, normalised joint units (about 18 bins)
+    st_decode: Literal["argmax", "expectation"] = "argmax"
+    temperature: float = 1e-4
+    heatmap_size: float = 0.1
+    leaky_slope: float = 0.3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "image_size", tuple(int(s) for s in self.image_size))
+        if self.core not in ("lstm", "hierarchical"):
+            raise ValueError(f"ModelConfig.core: unknown core {self.core!r}")
+        if self.joint_head not in ("linear", "softmax"):
+            raise ValueError(f"ModelConfig.joint_head: unknown head {self.joint_head!r}")
+        if self.st_decode not in ("argmax", "expectation"):
+            raise ValueError(f"ModelConfig.st_decode: unknown decode {self.st_decode!r}")
+        h, w = self.image_size
+        if h < 7 or w < 7:
+            raise ValueError(f"ModelConfig.image_size: {self.image_size} is below 7x7, the three 3x3 convs need more")
+        for name in ("joint_dim", "k_points", "hidden_dim", "modality_dim", "union_dim", "st_bins"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"ModelConfig.{name} must be positive, got {getattr(self, name)}")
+
+    @property
+    def feature_size(self) -> tuple[int, int]:
+        """Size of the encoders' feature maps: three unpadded 3x3 convs."""
+        h, w = self.image_size
+        return (h - 6, w - 6)
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "ModelConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"ModelConfig: unknown fields {unknown}")
+        return cls(**data)
+
+    @classmethod
+    def from_json(cls, text: str) -> "ModelConfig":
+        return cls.from_dict(json.loads(text))
+
+
+def named_config(name: str, **overrides: Any) -> ModelConfig:
+    """One of the paper's four models: H = hierarchical core, ST = Softmax Transformation."""
+    if name not in MODEL_NAMES:
+        raise ValueError(f"unknown model {name!r}; choose one of {', '.join(MODEL_NAMES)}")
+    core = "hierarchical" if name.startswith("h") else "lstm"
+    head = "softmax" if name.endswith("st") else "linear"
+    return ModelConfig(name=name, core=core, joint_head=head, **overrides)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training hyper-parameters. Loss weights and optimiser follow EIPL."""
+
+    epochs: int = 2000
+    lr: float = 1e-3
+    batch_size: int = 3  # sequences per optimiser step
+    image_loss_weight: float = 0.1
+    joint_loss_weight: float = 1.0
+    point_loss_weight: float = 0.1
+    point_loss_ramp_epochs: int = 100  # EIPL's "s"-curve ramp of the point loss from 0
+    # Input augmentation; targets stay clean.
+    image_noise_std: float = 0.03
+    joint_noise_std: float = 0.02
+    brightness: float = 0.2  # additive offset, uniform in [-b, b]
+    contrast: float = 0.2  # factor uniform in [1 - c, 1 + c]
+    saturation: float = 0.2  # factor uniform in [1 - s, 1 + s]
+    # "bf16" runs the image encoder and decoder under bfloat16 autocast; the
+    # position encoder stays float32 because a temperature of 1e-4 would
+    # amplify bf16 rounding of its logits 1e4-fold.
+    precision: Literal["fp32", "bf16"] = "fp32"
+    channels_last: bool = False
+    checkpoint_every: int = 50
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.precision not in ("fp32", "bf16"):
+            raise ValueError(f"TrainConfig.precision: unknown precision {self.precision!r}")
+        if self.epochs < 1 or self.batch_size < 1 or self.checkpoint_every < 1:
+            raise ValueError("TrainConfig: epochs, batch_size and checkpoint_every must be positive")
+
+
+PRESETS: dict[str, TrainConfig] = {
+    # Minutes on 2 CPU cores: enough for a closed loop that follows the data's shape.
+    "quick": TrainConfig(epochs=60, point_loss_ramp_epochs=20, checkpoint_every=20, precision="bf16", channels_last=True),
+    # About two hours on 2 CPU cores (see README, "Training throughput").
+    "paper": TrainConfig(epochs=1000, point_loss_ramp_epochs=100, checkpoint_every=50, precision="bf16", channels_last=True),
+}
+
+
+def preset(name: str, **overrides: Any) -> TrainConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return dataclasses.replace(PRESETS[name], **{k: v for k, v in overrides.items() if v is not None})
+
+
+__all__ = ["MODEL_NAMES", "ModelConfig", "TrainConfig", "PRESETS", "named_config", "preset"]

@@ -1,0 +1,179 @@
+"""Datasets in EIPL's layout, validated on load, and a synthetic generator.
+
+A dataset is a directory with
+    images.npy        uint8   (N, T, H, W, 3)
+    joints.npy        float32 (N, T, D)   raw joint units
+    joint_bounds.npy  float32 (2, D)      row 0 minimum, row 1 maximum per joint
+    dataset.json      {"rate_hz": float, "positions": [str] * N, "provenance": str, ...}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+META_FILE = "dataset.json"
+
+
+class DatasetError(ValueError):
+    """A dataset file is missing or malformed; the message names the file and the problem."""
+
+
+def normalize_joints(raw: torch.Tensor | np.ndarray, bounds: torch.Tensor | np.ndarray):
+    """Raw joints -> [0, 1] per joint, min-max with `bounds` (2, D)."""
+    return (raw - bounds[0]) / (bounds[1] - bounds[0])
+
+
+def denormalize_joints(normalized: torch.Tensor | np.ndarray, bounds: torch.Tensor | np.ndarray):
+    return normalized * (bounds[1] - bounds[0]) + bounds[0]
+
+
+@dataclass
+class Dataset:
+    images: np.ndarray  # uint8 (N, T, H, W, 3)
+    joints: np.ndarray  # float32 (N, T, D), raw
+    joint_bounds: np.ndarray  # float32 (2, D)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(sequences N, steps T, joints D)."""
+        n, t, d = self.joints.shape
+        return n, t, d
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.images.shape[2], self.images.shape[3]
+
+    def image_tensor(self) -> torch.Tensor:
+        """(N, T, 3, H, W) float32 in [0, 1]."""
+        return torch.from_numpy(self.images).permute(0, 1, 4, 2, 3).float().div_(255.0)
+
+    def joint_tensor(self) -> torch.Tensor:
+        """(N, T, D) float32 normalised to [0, 1]."""
+        return torch.from_numpy(normalize_joints(self.joints, self.joint_bounds)).float()
+
+
+def _load_array(path: Path) -> np.ndarray:
+    if not path.is_file():
+        raise DatasetError(f"{path}: missing")
+    try:
+        return np.load(path, allow_pickle=False)
+    except Exception as err:  # numpy raises ValueError, OSError, EOFError... on corrupt files
+        raise DatasetError(f"{path}: not a readable .npy array ({err})") from err
+
+
+def _require(condition: bool, path: Path, problem: str) -> None:
+    if not condition:
+        raise DatasetError(f"{path}: {problem}")
+
+
+def validate(data: Dataset, root: Path) -> None:
+    """Refuses data the models cannot train on; each error names the file and the problem."""
+    images_path, joints_path, bounds_path = root / "images.npy", root / "joints.npy", root / "joint_bounds.npy"
+    images, joints, bounds = data.images, data.joints, data.joint_bounds
+    _require(images.dtype == np.uint8, images_path, f"dtype {images.dtype}, expected uint8")
+    _require(images.ndim == 5 and images.shape[-1] == 3, images_path, f"shape {images.shape}, expected (N, T, H, W, 3)")
+    _require(joints.dtype == np.float32, joints_path, f"dtype {joints.dtype}, expected float32")
+    _require(joints.ndim == 3, joints_path, f"shape {joints.shape}, expected (N, T, D)")
+    _require(bounds.dtype == np.float32, bounds_path, f"dtype {bounds.dtype}, expected float32")
+    _require(bounds.shape == (2, joints.shape[2]), bounds_path, f"shape {bounds.shape}, expected (2, {joints.shape[2]}) to match joints.npy")
+    _require(images.shape[:2] == joints.shape[:2], joints_path,
+             f"(N, T) = {joints.shape[:2]} does not match images.npy's {images.shape[:2]}")
+    _require(joints.shape[0] >= 1 and joints.shape[1] >= 2, joints_path, f"shape {joints.shape}: need at least 1 sequence of 2 steps")
+    _require(images.shape[2] >= 7 and images.shape[3] >= 7, images_path, f"images of {images.shape[2]}x{images.shape[3]} are below 7x7")
+    _require(bool(np.isfinite(bounds).all()), bounds_path, "contains NaN or infinite values")
+    bad = np.flatnonzero(bounds[1] <= bounds[0])
+    _require(bad.size == 0, bounds_path, f"max <= min for joint(s) {bad.tolist()}")
+    finite = np.isfinite(joints)
+    if not finite.all():
+        n, t, d = np.argwhere(~finite)[0]
+        raise DatasetError(f"{joints_path}: NaN or infinite value at sequence {n}, step {t}, joint {d}")
+    outside = (joints < bounds[0]) | (joints > bounds[1])
+    if outside.any():
+        n, t, d = np.argwhere(outside)[0]
+        raise DatasetError(f"{joints_path}: sequence {n}, step {t}, joint {d} = {joints[n, t, d]} lies outside "
+                           f"joint_bounds [{bounds[0, d]}, {bounds[1, d]}]")
+    meta_path = root / META_FILE
+    rate = data.meta.get("rate_hz")
+    _require(isinstance(rate, (int, float)) and rate > 0, meta_path, f"rate_hz must be a positive number, got {rate!r}")
+    positions = data.meta.get("positions")
+    if positions is not None:
+        _require(isinstance(positions, list) and len(positions) == joints.shape[0], meta_path,
+                 f"positions must list one entry per sequence ({joints.shape[0]}), got {positions!r}")
+
+
+def load_dataset(root: str | os.PathLike) -> Dataset:
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: not a dataset directory")
+    meta_path = root / META_FILE
+    if not meta_path.is_file():
+        raise DatasetError(f"{meta_path}: missing")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as err:
+        raise DatasetError(f"{meta_path}: not valid JSON ({err})") from err
+    _require(isinstance(meta, dict), meta_path, "must hold a JSON object")
+    data = Dataset(
+        images=_load_array(root / "images.npy"),
+        joints=_load_array(root / "joints.npy"),
+        joint_bounds=_load_array(root / "joint_bounds.npy"),
+        meta=meta,
+    )
+    validate(data, root)
+    return data
+
+
+def save_dataset(data: Dataset, root: str | os.PathLike) -> None:
+    """Writes the EIPL layout; validates first so no bad dataset is ever written."""
+    root = Path(root)
+    validate(data, root)
+    root.mkdir(parents=True, exist_ok=True)
+    np.save(root / "images.npy", data.images)
+    np.save(root / "joints.npy", data.joints)
+    np.save(root / "joint_bounds.npy", data.joint_bounds)
+    (root / META_FILE).write_text(json.dumps(data.meta, indent=2) + "\n")
+
+
+def synthetic_dataset(sequences: int = 3, steps: int = 400, image_size: int = 64, joint_dim: int = 8,
+                      seed: int = 0, rate_hz: float = 10.0) -> Dataset:
+    """A learnable stand-in for robot data until the simulator exists.
+
+    Each sequence is a smooth joint trajectory (a sum of slow sinusoids whose
+    phase depends on the sequence's start position); its image shows a red
+    "hand" blob placed by the first two joints and a blue "object" blob at the
+    start position, on a grey table. Vision and motion are thus coupled the way
+    the models expect.
+    """
+    rng = np.random.default_rng(seed)
+    t = np.arange(steps) / steps
+    positions = [chr(ord("A") + 2 * i) for i in range(sequences)]  # A, C, E, ... as taught
+    joints = np.empty((sequences, steps, joint_dim), np.float32)
+    images = np.empty((sequences, steps, image_size, image_size, 3), np.uint8)
+    ys, xs = np.mgrid[0:image_size, 0:image_size] / (image_size - 1)
+    for n in range(sequences):
+        offset = n / max(sequences - 1, 1)
+        freq = 1.0 + rng.integers(0, 2, joint_dim)
+        phase = rng.uniform(0, 2 * math.pi, joint_dim) + 2.0 * offset
+        joints[n] = 0.5 + 0.4 * np.sin(2 * math.pi * freq * t[:, None] + phase)
+        hand = 0.15 + 0.7 * joints[n, :, :2]
+        obj = (0.2 + 0.6 * offset, 0.7)
+        for i in range(steps):
+            img = np.full((image_size, image_size, 3), 0.5)
+            blob = np.exp(-((xs - hand[i, 0]) ** 2 + (ys - hand[i, 1]) ** 2) / 0.005)
+            target = np.exp(-((xs - obj[0]) ** 2 + (ys - obj[1]) ** 2) / 0.004)
+            img[..., 0] += 0.5 * blob
+            img[..., 2] += 0.5 * target
+            img[..., 1] -= 0.3 * (blob + target)
+            images[n, i] = np.clip(img * 255.0 + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
+    bounds = np.stack([joints.min(axis=(0, 1)), joints.max(axis=(0, 1))]).astype(np.float32)
+    meta = {"rate_hz": rate_hz, "positions": positions, "provenance": f"reference.data.synthetic_dataset(seed={seed})"}
+    return Dataset(images, joints, bounds, meta)

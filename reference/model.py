@@ -1,0 +1,130 @@
+"""The model family: SARNN, HSARNN, SARNNST and HSARNNST are one `DPLModel`
+built from the parts in `layers`, `cores` and `softmax_transform`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from .config import ModelConfig
+from .cores import HierarchicalCore, LSTMCore, State
+from .layers import InverseSpatialSoftmax, SpatialSoftmax, conv_encoder, image_decoder
+from .softmax_transform import SoftmaxTransform
+
+
+@dataclass
+class SequenceOutput:
+    """Teacher-forced outputs over T steps; index t predicts time t + 1."""
+
+    joint_out: torch.Tensor  # (N, T, D) values, or (N, T, D, B) logits for ST
+    joints: torch.Tensor  # (N, T, D) decoded, normalised
+    enc_points: torch.Tensor  # (N, T, 2k) attention points of the input images
+    dec_points: torch.Tensor  # (N, T, 2k) predicted points of the next image
+    images: torch.Tensor  # (N, T, 3, H, W) predicted next images
+
+
+@dataclass
+class StepOutput:
+    """One closed-loop step."""
+
+    joints: torch.Tensor  # (N, D) next joints, decoded, normalised
+    points: torch.Tensor  # (N, 2k) predicted next attention points
+    enc_points: torch.Tensor  # (N, 2k) attention points of the input image
+    image: torch.Tensor | None  # (N, 3, H, W) predicted next image; None in control-only mode
+    joint_distribution: torch.Tensor | None  # (N, D, B) softmax over bins for ST models
+    state: State
+
+
+class DPLModel(nn.Module):
+    """Deep-predictive-learning model: attention encoder, recurrent core, heads, image decoder."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        k, d, slope = config.k_points, config.joint_dim, config.leaky_slope
+        self.pos_encoder = conv_encoder(k, slope)
+        self.spatial_softmax = SpatialSoftmax(config.temperature)
+        self.im_encoder = conv_encoder(k, slope)
+        if config.core == "lstm":
+            self.core: LSTMCore | HierarchicalCore = LSTMCore(2 * k, d, config.hidden_dim)
+        else:
+            self.core = HierarchicalCore(2 * k, d, config.modality_dim, config.union_dim)
+        if config.joint_head == "softmax":
+            self.softmax_transform: SoftmaxTransform | None = SoftmaxTransform(config.st_bins, config.st_margin, config.st_sigma)
+            self.joint_head = nn.Sequential(nn.Linear(self.core.joints_features, d * config.st_bins))
+        else:
+            self.softmax_transform = None
+            self.joint_head = nn.Sequential(nn.Linear(self.core.joints_features, d), nn.LeakyReLU(slope))
+        self.point_head = nn.Sequential(nn.Linear(self.core.points_features, 2 * k), nn.LeakyReLU(slope))
+        self.heatmap = InverseSpatialSoftmax(*config.feature_size, config.heatmap_size)
+        self.decoder_image = image_decoder(k, slope)
+
+    # Per-frame parts: independent of the recurrent state, so training runs them batched over time.
+    def encode_points(self, images: torch.Tensor) -> torch.Tensor:
+        """(M, 3, H, W) in [0,1] -> (M, 2k) attention points [x1, y1, x2, y2, ...]."""
+        # float32 even under autocast: the spatial softmax amplifies rounding of its input 1e4-fold.
+        with torch.autocast(images.device.type, enabled=False):
+            x = images if images.dtype == torch.float64 else images.float()
+            return self.spatial_softmax(self.pos_encoder(x)).flatten(1)
+
+    def encode_features(self, images: torch.Tensor) -> torch.Tensor:
+        """(M, 3, H, W) -> (M, k, H-6, W-6) image features."""
+        return self.im_encoder(images)
+
+    def decode_image(self, points: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """Predicted points (M, 2k) and current features -> predicted next image (M, 3, H, W)."""
+        heatmap = self.heatmap(points.reshape(points.shape[0], -1, 2))
+        return self.decoder_image(heatmap.to(features.dtype) * features)
+
+    def initial_state(self, batch_size: int, like: torch.Tensor | None = None) -> State:
+        """Zero state of the core, in `like`'s dtype and device (else float32 on the model's device)."""
+        ref = like if like is not None else next(self.parameters())
+        return tuple(torch.zeros(batch_size, n, dtype=ref.dtype, device=ref.device) for n in self.core.state_sizes)
+
+    def recurrent_step(self, points: torch.Tensor, joints: torch.Tensor, state: State) -> tuple[torch.Tensor, torch.Tensor, State]:
+        """(points (N, 2k), joints (N, D), state) -> (joint head output, predicted points, new state)."""
+        points_hidden, joints_hidden, state = self.core(points, joints, state)
+        joint_out = self.joint_head(joints_hidden)
+        if self.softmax_transform is not None:
+            joint_out = joint_out.reshape(joint_out.shape[0], self.config.joint_dim, self.config.st_bins)
+        return joint_out, self.point_head(points_hidden), state
+
+    def decode_joints(self, joint_out: torch.Tensor) -> torch.Tensor:
+        """Joint head output -> normalised joints (identity for the linear head)."""
+        if self.softmax_transform is None:
+            return joint_out
+        return self.softmax_transform.decode(joint_out, self.config.st_decode)
+
+    def forward(self, images: torch.Tensor, joints: torch.Tensor, state: State | None = None) -> SequenceOutput:
+        """Teacher forcing over a sequence: images (N, T, 3, H, W) in [0,1], joints (N, T, D) normalised."""
+        n, t = joints.shape[:2]
+        frames = images.flatten(0, 1)
+        enc_points = self.encode_points(frames).reshape(n, t, -1)
+        features = self.encode_features(frames)
+        if state is None:
+            state = self.initial_state(n, joints)
+        outs, dec_points = [], []
+        for i in range(t):
+            joint_out, points, state = self.recurrent_step(enc_points[:, i].to(joints.dtype), joints[:, i], state)
+            outs.append(joint_out)
+            dec_points.append(points)
+        joint_out = torch.stack(outs, dim=1)
+        dec = torch.stack(dec_points, dim=1)
+        pred_images = self.decode_image(dec.flatten(0, 1), features).reshape(n, t, *images.shape[2:])
+        return SequenceOutput(joint_out, self.decode_joints(joint_out), enc_points, dec, pred_images)
+
+    def step(self, image: torch.Tensor, joints: torch.Tensor, state: State | None = None, with_image: bool = True) -> StepOutput:
+        """One closed-loop step: image (N, 3, H, W) in [0,1], joints (N, D) normalised.
+
+        `with_image=False` is the control-only mode: the image encoder and decoder
+        do not affect the joint command, so they are skipped.
+        """
+        if state is None:
+            state = self.initial_state(image.shape[0], joints)
+        enc_points = self.encode_points(image).to(joints.dtype)
+        joint_out, points, state = self.recurrent_step(enc_points, joints, state)
+        pred_image = self.decode_image(points, self.encode_features(image)) if with_image else None
+        distribution = torch.softmax(joint_out, dim=-1) if self.softmax_transform is not None else None
+        return StepOutput(self.decode_joints(joint_out), points, enc_points, pred_image, distribution, state)

@@ -1,0 +1,273 @@
+"""Training: full BPTT with teacher forcing, EIPL's losses and augmentation.
+
+The encoders and the image decoder do not depend on the recurrent state, so
+`DPLModel.forward` runs them batched over all time steps; only the recurrent
+core steps through time. Checkpoints are written atomically and hold the
+optimiser state; augmentation noise is drawn from a generator seeded by
+(seed, epoch), so a resumed run continues exactly where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+import torch.distributed as dist
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from .config import ModelConfig, TrainConfig
+from .data import Dataset, load_dataset
+from .model import DPLModel, SequenceOutput
+
+CHECKPOINT_FORMAT = "hsarnn-checkpoint-1"
+LUMA = (0.299, 0.587, 0.114)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is unreadable or does not fit the run it is resumed into."""
+
+
+def point_loss_ramp(epoch: int, ramp_epochs: int) -> float:
+    """EIPL's "s" curve: the point loss weight rises from 0 to 1 over `ramp_epochs` epochs."""
+    if epoch >= ramp_epochs:
+        return 1.0
+    if ramp_epochs == 1:
+        return 0.0
+    x = np.linspace(-1.0, 1.0, ramp_epochs)
+    curve = 1.0 / (1.0 + np.exp(-10.0 * x))
+    return float((curve[epoch] - curve[0]) / (curve[-1] - curve[0]))
+
+
+def augment(images: torch.Tensor, joints: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Colour jitter (brightness, contrast, saturation per frame) and Gaussian noise on the inputs."""
+    n, t = images.shape[:2]
+
+    def uniform(low: float, high: float) -> torch.Tensor:
+        return torch.empty(n, t, 1, 1, 1).uniform_(low, high, generator=gen)
+
+    luma = torch.tensor(LUMA).reshape(1, 1, 3, 1, 1)
+    gray = (images * luma).sum(2, keepdim=True)
+    out = gray + (images - gray) * uniform(1 - cfg.saturation, 1 + cfg.saturation)
+    mean = out.mean(dim=(2, 3, 4), keepdim=True)
+    out = mean + (out - mean) * uniform(1 - cfg.contrast, 1 + cfg.contrast)
+    out = out + uniform(-cfg.brightness, cfg.brightness)
+    out = out + cfg.image_noise_std * torch.randn(out.shape, generator=gen)
+    noisy_joints = joints + cfg.joint_noise_std * torch.randn(joints.shape, generator=gen)
+    return out.clamp_(0.0, 1.0), noisy_joints
+
+
+def sequence_losses(model: DPLModel, out: SequenceOutput, images: torch.Tensor, joints: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Output t predicts time t + 1: compare outputs [:-1] with clean targets [1:]."""
+    image = F.mse_loss(out.images[:, :-1].float(), images[:, 1:])
+    if model.softmax_transform is not None:
+        joint = model.softmax_transform.loss(out.joint_out[:, :-1], joints[:, 1:])
+    else:
+        joint = F.mse_loss(out.joint_out[:, :-1].float(), joints[:, 1:])
+    point = F.mse_loss(out.dec_points[:, :-1].float(), out.enc_points[:, 1:].float())
+    return {"image_loss": image, "joint_loss": joint, "point_loss": point}
+
+
+@dataclass
+class RunDir:
+    root: Path
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.root / "checkpoint"
+
+    @property
+    def metrics(self) -> Path:
+        return self.root / "metrics.jsonl"
+
+    @property
+    def loss_curve(self) -> Path:
+        return self.root / "loss_curve.png"
+
+
+def _atomic_save(obj: dict, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+    """Reads a checkpoint file, or RUN_DIR/checkpoint when given a run directory."""
+    path = Path(path)
+    if path.is_dir():
+        path = RunDir(path).checkpoint
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:
+        raise CheckpointError(f"{path}: unreadable checkpoint ({err})") from err
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path}: not an hsarnn checkpoint (format {ckpt.get('format') if isinstance(ckpt, dict) else None!r})")
+    return ckpt
+
+
+def plot_loss_curve(metrics_path: Path, png_path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in metrics_path.read_text().splitlines() if line.strip()]
+    if not rows:
+        return
+    epochs = [r["epoch"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for key in ("loss", "image_loss", "joint_loss", "point_loss"):
+        ax.plot(epochs, [r[key] for r in rows], label=key)
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("training loss")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    tmp = png_path.with_name(png_path.name + ".tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, png_path)
+
+
+@dataclass
+class TrainResult:
+    model: DPLModel
+    run_dir: RunDir
+    epochs_run: int
+    seconds_per_epoch: float
+    frames_per_second: float
+    final_losses: dict[str, float]
+
+
+def _distributed() -> tuple[int, int]:
+    """(rank, world size) under torchrun; (0, 1) otherwise."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world == 1:
+        return 0, 1
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return dist.get_rank(), world
+
+
+def train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir: str | os.PathLike, cfg: TrainConfig,
+          resume: bool = False, device: str = "cpu", progress: bool = True,
+          on_epoch_end: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
+    """Trains one model; writes RUN_DIR/{checkpoint, metrics.jsonl, loss_curve.png, run.json}."""
+    dataset = data if isinstance(data, Dataset) else load_dataset(data)
+    n, steps, d = dataset.shape
+    if d != model_config.joint_dim:
+        raise ValueError(f"model has joint_dim {model_config.joint_dim} but the dataset has {d} joints")
+    if dataset.image_size != model_config.image_size:
+        raise ValueError(f"model expects {model_config.image_size} images but the dataset has {dataset.image_size}")
+    rank, world = _distributed()
+    if world > 1 and device == "cuda":
+        device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
+        torch.cuda.set_device(device)
+    run = RunDir(Path(out_dir))
+    run.root.mkdir(parents=True, exist_ok=True)
+
+    torch.manual_seed(cfg.seed)
+    model = DPLModel(model_config)
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    start_epoch = 0
+    if resume and run.checkpoint.exists():
+        ckpt = load_checkpoint(run.checkpoint)
+        if ckpt["model_config"] != dataclasses.asdict(model_config):
+            raise CheckpointError(f"{run.checkpoint}: model config differs from the one requested; refusing to resume")
+        saved = {k: v for k, v in ckpt["train_config"].items() if k != "epochs"}
+        wanted = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "epochs"}
+        if saved != wanted:
+            diff = sorted(k for k in wanted if saved.get(k) != wanted[k])
+            raise CheckpointError(f"{run.checkpoint}: training config differs in {diff}; refusing to resume")
+        model.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        start_epoch = ckpt["epoch"]
+    if rank == 0:
+        (run.root / "run.json").write_text(json.dumps({"model": dataclasses.asdict(model_config), "train": dataclasses.asdict(cfg),
+                                                      "data": dataset.meta, "shape": [n, steps, d]}, indent=2) + "\n")
+        _truncate_metrics(run.metrics, start_epoch)
+
+    memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
+    model.to(device=device, memory_format=memory_format)
+    images_all = dataset.image_tensor()  # a channels-last view of the uint8 (N, T, H, W, 3) array
+    if not cfg.channels_last:
+        images_all = images_all.contiguous()
+    joints_all = dataset.joint_tensor()
+    train_model: torch.nn.Module = model
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        train_model = DistributedDataParallel(model)
+    device_type = torch.device(device).type
+
+    def save(epoch: int) -> None:
+        if rank != 0:
+            return
+        _atomic_save({"format": CHECKPOINT_FORMAT, "epoch": epoch, "model_config": dataclasses.asdict(model_config),
+                      "train_config": dataclasses.asdict(cfg), "joint_bounds": dataset.joint_bounds.tolist(),
+                      "model": model.state_dict(), "optimizer": optimizer.state_dict()}, run.checkpoint)
+        plot_loss_curve(run.metrics, run.loss_curve)
+
+    bar = tqdm(range(start_epoch, cfg.epochs), initial=start_epoch, total=cfg.epochs, desc=model_config.name,
+               disable=not progress or rank != 0, unit="epoch", dynamic_ncols=True)
+    losses: dict[str, float] = {}
+    seconds = []
+    for epoch in bar:
+        tic = time.perf_counter()
+        gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + epoch)
+        order = torch.randperm(n, generator=gen)
+        shard = order[rank * (n // world):(rank + 1) * (n // world)] if world > 1 else order
+        ramp = point_loss_ramp(epoch, cfg.point_loss_ramp_epochs)
+        sums = {"image_loss": 0.0, "joint_loss": 0.0, "point_loss": 0.0, "loss": 0.0}
+        batches = [shard[i:i + cfg.batch_size] for i in range(0, len(shard), cfg.batch_size)]
+        for idx in batches:
+            images, joints = images_all[idx], joints_all[idx]
+            x_images, x_joints = augment(images, joints, cfg, gen)
+            images, joints = images.to(device), joints.to(device)
+            with torch.autocast(device_type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+                out = train_model(x_images.to(device), x_joints.to(device))
+            parts = sequence_losses(model, out, images, joints)
+            loss = (cfg.image_loss_weight * parts["image_loss"] + cfg.joint_loss_weight * parts["joint_loss"]
+                    + cfg.point_loss_weight * ramp * parts["point_loss"])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            for key, value in parts.items():
+                sums[key] += value.item() / len(batches)
+            sums["loss"] += loss.item() / len(batches)
+        elapsed = time.perf_counter() - tic
+        seconds.append(elapsed)
+        losses = sums
+        frames = len(shard) * steps * world
+        if rank == 0:
+            with run.metrics.open("a") as fh:
+                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "seconds": elapsed,
+                                     "frames_per_second": frames / elapsed}) + "\n")
+        bar.set_postfix(loss=f"{sums['loss']:.4g}", joint=f"{sums['joint_loss']:.3g}", img=f"{sums['image_loss']:.3g}",
+                        pt=f"{sums['point_loss']:.3g}", fps=f"{frames / elapsed:.0f}")
+        if on_epoch_end is not None:
+            on_epoch_end(epoch + 1, sums)
+        if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.epochs:
+            save(epoch + 1)
+    bar.close()
+    mean_seconds = float(np.mean(seconds)) if seconds else math.nan
+    return TrainResult(model.cpu(), run, len(seconds), mean_seconds, n * steps / mean_seconds if seconds else math.nan, losses)
+
+
+def _truncate_metrics(path: Path, last_epoch: int) -> None:
+    """Drops metric rows past the checkpoint, written by a run that crashed before its next checkpoint."""
+    if not path.exists():
+        return
+    rows = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["epoch"] <= last_epoch]
+    path.write_text("".join(row + "\n" for row in rows))

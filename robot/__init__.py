@@ -1,0 +1,1 @@
+"""Robot description, kinematics, simulated Sport Stacking task and trajectory analysis."""

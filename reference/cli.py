@@ -44,6 +44,51 @@ def _export(args: argparse.Namespace) -> None:
     print(f"wrote {args.out} ({model.config.name}, epoch {ckpt['epoch']})")
 
 
+def _replay(args: argparse.Namespace) -> None:
+    import numpy as np
+
+    from .artifact import load_artifact
+    from .data import denormalize_joints, load_dataset
+    from .rollout import rollout
+
+    artifact = load_artifact(args.model)
+    data = load_dataset(args.data)
+    model = artifact.model
+    if data.image_size != model.config.image_size or data.shape[2] != model.config.joint_dim:
+        raise ValueError(f"{args.data}: images {data.image_size} and {data.shape[2]} joints do not fit the model "
+                         f"({model.config.image_size}, {model.config.joint_dim} joints)")
+    result = rollout(model, data.image_tensor(), data.joint_tensor(), feedback=args.feedback, with_image=False)
+    predicted = result.joints[:, :-1].numpy()
+    recorded = data.joint_tensor()[:, 1:].numpy()
+    rmse = np.sqrt(((predicted - recorded) ** 2).mean(axis=(1, 2)))
+    positions = data.meta.get("positions") or [str(i) for i in range(data.shape[0])]
+    summary = {"model": model.config.name, "feedback": args.feedback,
+               "rmse_normalised": {str(p): float(e) for p, e in zip(positions, rmse)}}
+    args.out.mkdir(parents=True, exist_ok=True)
+    np.save(args.out / "predicted_joints.npy", denormalize_joints(result.joints.numpy(), artifact.joint_bounds).astype(np.float32))
+    (args.out / "replay.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _plot_replay(recorded[0], predicted[0], f"{model.config.name}, sequence {positions[0]}", args.out / "replay.png")
+    print(json.dumps(summary, indent=2))
+
+
+def _plot_replay(recorded, predicted, title: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for j in range(recorded.shape[1]):
+        line, = ax.plot(recorded[:, j], lw=1.0, alpha=0.5)
+        ax.plot(predicted[:, j], "--", lw=1.0, color=line.get_color())
+    ax.set_xlabel("step")
+    ax.set_ylabel("normalised joint (solid: recorded, dashed: closed loop)")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def _synth(args: argparse.Namespace) -> None:
     from .data import save_dataset, synthetic_dataset
 
@@ -71,6 +116,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("checkpoint", type=Path, help="RUN_DIR/checkpoint, or RUN_DIR")
     p.add_argument("--out", required=True, type=Path)
     p.set_defaults(func=_export)
+
+    p = sub.add_parser("replay", help="closed-loop rollout of an artifact over a dataset's recorded images")
+    p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
+    p.add_argument("--data", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="directory for replay.json, replay.png, predicted_joints.npy")
+    p.add_argument("--feedback", type=float, default=1.0, help="1: feed back the model's own joints; 0: the recorded ones")
+    p.set_defaults(func=_replay)
 
     p = sub.add_parser("synth", help="write a synthetic EIPL-layout dataset (a stand-in until the simulator exists)")
     p.add_argument("--out", required=True, type=Path)

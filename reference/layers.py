@@ -6,6 +6,11 @@ import torch
 from torch import nn
 
 
+def at_least_float32(x: torch.Tensor) -> torch.Tensor:
+    """Promotes half precision to float32 and keeps float64, for steps that amplify rounding."""
+    return x if x.dtype == torch.float64 else x.float()
+
+
 def pixel_grid(height: int, width: int, like: torch.Tensor) -> torch.Tensor:
     """(H*W, 2) [0,1] pixel coordinates [x, y], x along columns, y along rows, row-major.
 
@@ -33,8 +38,7 @@ class SpatialSoftmax(nn.Module):
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         n, c, h, w = features.shape
-        if features.dtype != torch.float64:
-            features = features.float()
+        features = at_least_float32(features)
         attention = torch.softmax(features.reshape(n, c, h * w) / self.temperature, dim=-1)
         return attention @ pixel_grid(h, w, attention)
 

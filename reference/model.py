@@ -10,7 +10,7 @@ from torch import nn
 
 from .config import ModelConfig
 from .cores import HierarchicalCore, LSTMCore, State
-from .layers import InverseSpatialSoftmax, SpatialSoftmax, conv_encoder, image_decoder
+from .layers import InverseSpatialSoftmax, SpatialSoftmax, at_least_float32, conv_encoder, image_decoder
 from .softmax_transform import SoftmaxTransform
 
 
@@ -66,8 +66,7 @@ class DPLModel(nn.Module):
         """(M, 3, H, W) in [0,1] -> (M, 2k) attention points [x1, y1, x2, y2, ...]."""
         # float32 even under autocast: the spatial softmax amplifies rounding of its input 1e4-fold.
         with torch.autocast(images.device.type, enabled=False):
-            x = images if images.dtype == torch.float64 else images.float()
-            return self.spatial_softmax(self.pos_encoder(x)).flatten(1)
+            return self.spatial_softmax(self.pos_encoder(at_least_float32(images))).flatten(1)
 
     def encode_features(self, images: torch.Tensor) -> torch.Tensor:
         """(M, 3, H, W) -> (M, k, H-6, W-6) image features."""

@@ -6,6 +6,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .layers import at_least_float32
+
 
 class SoftmaxTransform(nn.Module):
     """Encodes normalised joints into soft one-hot targets and decodes logits back.
@@ -39,8 +41,8 @@ class SoftmaxTransform(nn.Module):
 
     def loss(self, logits: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
         """Mean over joints of KL(target || softmax(logits)), through log_softmax."""
-        log_target = torch.log_softmax(self.target_logits(values), dim=-1)
-        log_pred = torch.log_softmax(logits.float(), dim=-1)
+        log_target = torch.log_softmax(self.target_logits(at_least_float32(values)), dim=-1)
+        log_pred = torch.log_softmax(at_least_float32(logits), dim=-1)
         kl = F.kl_div(log_pred, log_target, reduction="none", log_target=True).sum(-1)
         return kl.mean()
 

@@ -1,0 +1,42 @@
+"""Closed-loop rollouts of a model over recorded sequences (no simulator needed)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .model import DPLModel
+
+
+@dataclass
+class Rollout:
+    joints: torch.Tensor  # (N, T, D) joints predicted for steps 1..T, normalised
+    points: torch.Tensor  # (N, T, 2k) predicted attention points
+    enc_points: torch.Tensor  # (N, T, 2k) attention points of the input images
+    images: torch.Tensor | None  # (N, T, 3, H, W) predicted images, full mode only
+
+
+@torch.no_grad()
+def rollout(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, feedback: float = 1.0,
+            with_image: bool = True) -> Rollout:
+    """Steps the model through recorded images (N, T, 3, H, W) in [0,1].
+
+    At step 0 the joint input is the recorded joints[:, 0]; afterwards it is
+    feedback * previous prediction + (1 - feedback) * recorded joints, so
+    feedback=1 is the closed loop in which the model feeds back its own output.
+    """
+    state = None
+    previous = joints[:, 0]
+    outs = []
+    for t in range(joints.shape[1]):
+        x = joints[:, t] if t == 0 else feedback * previous + (1.0 - feedback) * joints[:, t]
+        out = model.step(images[:, t], x, state, with_image=with_image)
+        state, previous = out.state, out.joints
+        outs.append(out)
+    return Rollout(
+        joints=torch.stack([o.joints for o in outs], 1),
+        points=torch.stack([o.points for o in outs], 1),
+        enc_points=torch.stack([o.enc_points for o in outs], 1),
+        images=torch.stack([o.image for o in outs], 1) if with_image else None,
+    )

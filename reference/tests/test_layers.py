@@ -1,0 +1,90 @@
+import math
+
+import pytest
+import torch
+
+from reference.layers import InverseSpatialSoftmax, SpatialSoftmax
+from reference.softmax_transform import SoftmaxTransform
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("row,col", [(0, 0), (3, 7), (9, 0), (5, 11)])
+def test_spatial_softmax_single_hot_pixel_gives_its_grid_coordinate(dtype, row, col):
+    h, w = 10, 12
+    features = torch.zeros(1, 1, h, w, dtype=dtype)
+    features[0, 0, row, col] = 0.01  # 100 in softmax units at temperature 1e-4: exp(-100) elsewhere
+    points = SpatialSoftmax(temperature=1e-4)(features)
+    assert points.shape == (1, 1, 2)
+    torch.testing.assert_close(points[0, 0], torch.tensor([col / (w - 1), row / (h - 1)], dtype=dtype), atol=1e-12, rtol=0)
+
+
+def test_spatial_softmax_uniform_input_gives_centre():
+    points = SpatialSoftmax(temperature=1e-4)(torch.full((2, 3, 7, 9), 0.37, dtype=torch.float64))
+    torch.testing.assert_close(points, torch.full((2, 3, 2), 0.5, dtype=torch.float64), atol=1e-12, rtol=0)
+
+
+def test_spatial_softmax_is_stable_for_large_logits():
+    # 50 / 1e-4 = 5e5: a naive exp overflows; max subtraction must keep it finite.
+    features = torch.full((1, 1, 4, 4), 50.0)
+    features[0, 0, 1, 2] = 50.002  # 20 softmax units above the rest: weight exp(-20) elsewhere
+    points = SpatialSoftmax(temperature=1e-4)(features)
+    assert torch.isfinite(points).all()
+    torch.testing.assert_close(points[0, 0], torch.tensor([2 / 3, 1 / 3]), atol=1e-4, rtol=0)
+
+
+def test_inverse_spatial_softmax_hand_computed():
+    h, w = 5, 5
+    heatmap = InverseSpatialSoftmax(h, w, heatmap_size=0.1)(torch.tensor([[[0.5, 0.25]]], dtype=torch.float64))
+    assert heatmap.shape == (1, 1, h, w)
+    # pixel (row 1, col 2) sits at (0.5, 0.25): peak 1; pixel (row 0, col 0) at (0, 0): exp(-(0.25 + 0.0625) / 0.1)
+    assert heatmap[0, 0, 1, 2].item() == pytest.approx(1.0, abs=1e-15)
+    assert heatmap[0, 0, 0, 0].item() == pytest.approx(math.exp(-(0.25 + 0.0625) / 0.1), rel=1e-14)
+
+
+@pytest.fixture
+def transform():
+    return SoftmaxTransform(bins=2000, margin=0.05, sigma=0.01)
+
+
+def test_softmax_transform_round_trip_within_half_a_bin(transform):
+    values = torch.linspace(-0.05, 1.05, 10_001, dtype=torch.float64).reshape(-1, 1)
+    decoded = transform.decode(transform.target_logits(values))
+    assert (decoded - values).abs().max().item() <= transform.bin_width / 2 + 1e-12
+    # the same through the distributions themselves
+    decoded32 = transform.decode(transform.encode(values.float()))
+    assert (decoded32.double() - values).abs().max().item() <= transform.bin_width / 2 + 1e-6
+
+
+def test_softmax_transform_targets_sum_to_one_and_peak_at_value(transform):
+    values = torch.rand(64, 8, dtype=torch.float64)
+    target = transform.encode(values)
+    assert target.shape == (64, 8, 2000)
+    torch.testing.assert_close(target.sum(-1), torch.ones(64, 8, dtype=torch.float64), atol=1e-12, rtol=0)
+    # Gaussian shape: one bin-width sigma away the density falls by exp(-1/2)
+    v = torch.tensor([[0.5 + transform.bin_width / 2]], dtype=torch.float64)  # exactly a bin centre
+    t = transform.encode(v)[0, 0]
+    i = int(t.argmax())
+    steps = round(transform.sigma / transform.bin_width)
+    assert (t[i + steps] / t[i]).item() == pytest.approx(math.exp(-0.5 * (steps * transform.bin_width / transform.sigma) ** 2), rel=1e-9)
+
+
+def test_softmax_transform_loss_has_zero_gradient_at_target(transform):
+    values = torch.rand(4, 8, dtype=torch.float64)
+    logits = (transform.target_logits(values) + 3.0).requires_grad_(True)  # a shift leaves the softmax unchanged
+    loss = transform.loss(logits, values)
+    loss.backward()
+    assert loss.item() == pytest.approx(0.0, abs=1e-12)
+    assert logits.grad.abs().max().item() < 1e-12
+    other = transform.target_logits(torch.rand(4, 8, dtype=torch.float64)).requires_grad_(True)
+    loss = transform.loss(other, values)
+    loss.backward()
+    assert loss.item() > 0.1 and other.grad.abs().max().item() > 1e-6
+
+
+def test_softmax_transform_expectation_decode(transform):
+    values = torch.linspace(0.1, 0.9, 33, dtype=torch.float64).reshape(-1, 1)
+    decoded = transform.decode(transform.target_logits(values), mode="expectation")
+    # far from the edges the Gaussian is symmetric, so its mean is the value itself
+    torch.testing.assert_close(decoded, values, atol=1e-9, rtol=0)
+    with pytest.raises(ValueError, match="unknown mode"):
+        transform.decode(transform.target_logits(values), mode="median")

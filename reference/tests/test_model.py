@@ -1,0 +1,72 @@
+import pytest
+import torch
+
+from reference.config import MODEL_NAMES, ModelConfig, named_config
+from reference.model import DPLModel
+from reference.rollout import rollout
+
+# Hand-computed parameter counts for D=8, k=5, 64x64:
+#   encoders 2 x (448 + 4640 + 1445) + decoder (1472 + 4624 + 435)            = 19,597
+#   SARNN LSTMCell(18->50) 4*50*(18+50) + 2*4*50                               = 14,000
+#   hierarchical: LSTMCell(10->50) 12,400, LSTMCell(8->50) 12,000,
+#                 union LSTMCell(100->20) 9,760, two Linear(20->50) 2,100     = 36,260
+#   heads: joints Linear(50->8) 408 or ST Linear(50->8*2000) 816,000; points Linear(50->10) 510
+EXPECTED_PARAMETERS = {
+    "sarnn": 19_597 + 14_000 + 408 + 510,  # 34,515, EIPL's SARNN
+    "hsarnn": 19_597 + 36_260 + 408 + 510,
+    "sarnnst": 19_597 + 14_000 + 816_000 + 510,
+    "hsarnnst": 19_597 + 36_260 + 816_000 + 510,
+}
+
+
+def test_sarnn_has_eipl_parameter_count():
+    assert sum(p.numel() for p in DPLModel(named_config("sarnn")).parameters()) == 34_515
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_parameter_counts(name):
+    assert sum(p.numel() for p in DPLModel(named_config(name)).parameters()) == EXPECTED_PARAMETERS[name]
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_each_config_builds_and_steps(name):
+    torch.manual_seed(0)
+    model = DPLModel(named_config(name)).eval()
+    state = model.initial_state(2)
+    out = model.step(torch.rand(2, 3, 64, 64), torch.rand(2, 8), state)
+    assert out.joints.shape == (2, 8) and out.points.shape == (2, 10) and out.enc_points.shape == (2, 10)
+    assert out.image.shape == (2, 3, 64, 64)
+    assert len(out.state) == len(state) and all(s.shape == r.shape for s, r in zip(out.state, state))
+    if name.endswith("st"):
+        assert out.joint_distribution.shape == (2, 8, 2000)
+        torch.testing.assert_close(out.joint_distribution.sum(-1), torch.ones(2, 8))
+        # argmax decode returns bin centres inside the margin-extended range
+        assert ((out.joints >= -0.05) & (out.joints <= 1.05)).all()
+    else:
+        assert out.joint_distribution is None
+    assert torch.isfinite(out.joints).all() and ((out.points >= -1) & (out.points <= 2)).all()
+    control = model.step(torch.rand(2, 3, 64, 64), torch.rand(2, 8), state, with_image=False)
+    assert control.image is None
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_teacher_forced_sequence_equals_stepping(name):
+    """forward() batches the encoders over time; stepping one frame at a time must give the same numbers."""
+    torch.manual_seed(1)
+    model = DPLModel(named_config(name, image_size=(20, 24))).double().eval()
+    images, joints = torch.rand(2, 6, 3, 20, 24, dtype=torch.float64), torch.rand(2, 6, 8, dtype=torch.float64)
+    with torch.no_grad():
+        seq = model(images, joints)
+    stepped = rollout(model, images, joints, feedback=0.0)
+    torch.testing.assert_close(seq.joints, stepped.joints, atol=1e-12, rtol=0)
+    torch.testing.assert_close(seq.dec_points, stepped.points, atol=1e-12, rtol=0)
+    torch.testing.assert_close(seq.images, stepped.images, atol=1e-12, rtol=0)
+
+
+def test_config_round_trips_through_json_and_rejects_unknown_fields():
+    config = named_config("hsarnnst", joint_dim=7, image_size=(48, 40))
+    assert ModelConfig.from_json(config.to_json()) == config
+    with pytest.raises(ValueError, match="unknown fields"):
+        ModelConfig.from_dict({"name": "sarnn", "hiden_dim": 3})
+    with pytest.raises(ValueError, match="unknown model"):
+        named_config("lstm")

@@ -1,0 +1,107 @@
+import json
+
+import pytest
+import torch
+
+from reference.cli import main
+from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
+from reference.train import CheckpointError, load_checkpoint, point_loss_ramp, train
+
+# No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
+OVERFIT = TrainConfig(epochs=200, lr=1e-2, batch_size=2, point_loss_ramp_epochs=1, image_noise_std=0.0, joint_noise_std=0.0,
+                      brightness=0.0, contrast=0.0, saturation=0.0, checkpoint_every=1000)
+SHORT = TrainConfig(epochs=6, batch_size=1, point_loss_ramp_epochs=4, checkpoint_every=2, seed=5)
+
+
+def _config(name):
+    return named_config(name, image_size=(24, 24))
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_overfits_tiny_dataset_by_10x(name, tiny_data, tmp_path):
+    losses = []
+    train(_config(name), tiny_data, tmp_path, OVERFIT, progress=False, on_epoch_end=lambda epoch, l: losses.append(l["loss"]))
+    assert len(losses) == OVERFIT.epochs
+    assert losses[-1] < losses[0] / 10, f"{name}: loss {losses[0]:.4g} -> {losses[-1]:.4g}"
+
+
+def _weights(model):
+    return {k: v.clone() for k, v in model.state_dict().items()}
+
+
+def _assert_same_weights(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), f"tensor {k} differs"
+
+
+@pytest.mark.parametrize("name", ["sarnn", "hsarnnst"])
+def test_same_seed_gives_identical_weights(name, tiny_data, tmp_path):
+    a = train(_config(name), tiny_data, tmp_path / "a", SHORT, progress=False)
+    b = train(_config(name), tiny_data, tmp_path / "b", SHORT, progress=False)
+    _assert_same_weights(_weights(a.model), _weights(b.model))
+    c = train(_config(name), tiny_data, tmp_path / "c", TrainConfig(**{**SHORT.__dict__, "seed": 6}), progress=False)
+    assert not torch.equal(a.model.joint_head[0].weight, c.model.joint_head[0].weight)
+
+
+class Crash(RuntimeError):
+    pass
+
+
+@pytest.mark.parametrize("name", ["sarnnst", "hsarnn"])
+def test_resume_after_crash_matches_uninterrupted_run(name, tiny_data, tmp_path):
+    full = train(_config(name), tiny_data, tmp_path / "full", SHORT, progress=False)
+
+    def crash_at_5(epoch, losses):
+        if epoch == 5:  # after the epoch-4 checkpoint, before the epoch-6 one
+            raise Crash
+
+    with pytest.raises(Crash):
+        train(_config(name), tiny_data, tmp_path / "run", SHORT, progress=False, on_epoch_end=crash_at_5)
+    assert load_checkpoint(tmp_path / "run")["epoch"] == 4
+    resumed = train(_config(name), tiny_data, tmp_path / "run", SHORT, resume=True, progress=False)
+    assert resumed.epochs_run == 2
+    _assert_same_weights(_weights(full.model), _weights(resumed.model))
+    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == [1, 2, 3, 4, 5, 6]
+    full_rows = [json.loads(line) for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["loss"] for r in rows] == [r["loss"] for r in full_rows]
+    assert (tmp_path / "run" / "loss_curve.png").stat().st_size > 1000
+    ckpt = load_checkpoint(tmp_path / "run" / "checkpoint")
+    assert ckpt["epoch"] == 6 and "state" in ckpt["optimizer"]
+
+
+def test_resume_refuses_a_different_config(tiny_data, tmp_path):
+    train(_config("sarnn"), tiny_data, tmp_path, SHORT, progress=False)
+    with pytest.raises(CheckpointError, match="model config differs"):
+        train(_config("hsarnn"), tiny_data, tmp_path, SHORT, resume=True, progress=False)
+    with pytest.raises(CheckpointError, match=r"training config differs in \['lr'\]"):
+        train(_config("sarnn"), tiny_data, tmp_path, TrainConfig(**{**SHORT.__dict__, "lr": 0.5}), resume=True, progress=False)
+
+
+def test_point_loss_ramp_is_eipl_s_curve():
+    values = [point_loss_ramp(e, 100) for e in range(100)]
+    assert values[0] == 0.0 and values[-1] == pytest.approx(1.0) and point_loss_ramp(100, 100) == 1.0
+    assert all(b >= a for a, b in zip(values, values[1:]))
+    assert values[50] == pytest.approx(0.5, abs=0.03)  # symmetric sigmoid: half way at the middle
+
+
+def test_presets():
+    assert preset("paper").epochs > preset("quick").epochs
+    assert preset("quick", epochs=3).epochs == 3
+    with pytest.raises(ValueError, match="unknown preset"):
+        preset("slow")
+
+
+def test_cli_train_export_replay(tiny_data, tmp_path, capsys):
+    from reference.data import save_dataset
+
+    save_dataset(tiny_data, tmp_path / "data")
+    assert main(["train", "--model", "sarnnst", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"), "--epochs", "2"]) == 0
+    assert main(["export", str(tmp_path / "run" / "checkpoint"), "--out", str(tmp_path / "m.safetensors")]) == 0
+    assert main(["replay", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"), "--out", str(tmp_path / "rep")]) == 0
+    summary = json.loads((tmp_path / "rep" / "replay.json").read_text())
+    assert summary["model"] == "sarnnst" and set(summary["rmse_normalised"]) == {"A", "C"}
+    (tmp_path / "data" / "joints.npy").write_bytes(b"junk")
+    assert main(["train", "--model", "sarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "bad")]) == 2
+    assert "joints.npy: not a readable .npy array" in capsys.readouterr().err

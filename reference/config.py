@@ -119,9 +119,9 @@ class TrainConfig:
 
 PRESETS: dict[str, TrainConfig] = {
     # Minutes on 2 CPU cores: enough for a closed loop that follows the data's shape.
-    "quick": TrainConfig(epochs=60, point_loss_ramp_epochs=20, checkpoint_every=20, precision="bf16", channels_last=True),
+    "quick": TrainConfig(epochs=50, point_loss_ramp_epochs=20, checkpoint_every=10, precision="bf16", channels_last=True),
     # About two hours on 2 CPU cores (see README, "Training throughput").
-    "paper": TrainConfig(epochs=1000, point_loss_ramp_epochs=100, checkpoint_every=50, precision="bf16", channels_last=True),
+    "paper": TrainConfig(epochs=800, point_loss_ramp_epochs=100, checkpoint_every=25, precision="bf16", channels_last=True),
 }
 
 

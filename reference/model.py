@@ -82,13 +82,17 @@ class DPLModel(nn.Module):
         ref = like if like is not None else next(self.parameters())
         return tuple(torch.zeros(batch_size, n, dtype=ref.dtype, device=ref.device) for n in self.core.state_sizes)
 
+    def heads(self, points_hidden: torch.Tensor, joints_hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Core outputs (..., units) -> (joint head output (..., D) or logits (..., D, B), predicted points (..., 2k))."""
+        joint_out = self.joint_head(joints_hidden)
+        if self.softmax_transform is not None:
+            joint_out = joint_out.unflatten(-1, (self.config.joint_dim, self.config.st_bins))
+        return joint_out, self.point_head(points_hidden)
+
     def recurrent_step(self, points: torch.Tensor, joints: torch.Tensor, state: State) -> tuple[torch.Tensor, torch.Tensor, State]:
         """(points (N, 2k), joints (N, D), state) -> (joint head output, predicted points, new state)."""
         points_hidden, joints_hidden, state = self.core(points, joints, state)
-        joint_out = self.joint_head(joints_hidden)
-        if self.softmax_transform is not None:
-            joint_out = joint_out.reshape(joint_out.shape[0], self.config.joint_dim, self.config.st_bins)
-        return joint_out, self.point_head(points_hidden), state
+        return *self.heads(points_hidden, joints_hidden), state
 
     def decode_joints(self, joint_out: torch.Tensor) -> torch.Tensor:
         """Joint head output -> normalised joints (identity for the linear head)."""
@@ -104,13 +108,13 @@ class DPLModel(nn.Module):
         features = self.encode_features(frames)
         if state is None:
             state = self.initial_state(n, joints)
-        outs, dec_points = [], []
+        # Only the core is sequential; the heads feed nothing back under teacher forcing, so they run batched.
+        points_hidden, joints_hidden = [], []
         for i in range(t):
-            joint_out, points, state = self.recurrent_step(enc_points[:, i].to(joints.dtype), joints[:, i], state)
-            outs.append(joint_out)
-            dec_points.append(points)
-        joint_out = torch.stack(outs, dim=1)
-        dec = torch.stack(dec_points, dim=1)
+            hp, hj, state = self.core(enc_points[:, i].to(joints.dtype), joints[:, i], state)
+            points_hidden.append(hp)
+            joints_hidden.append(hj)
+        joint_out, dec = self.heads(torch.stack(points_hidden, dim=1), torch.stack(joints_hidden, dim=1))
         pred_images = self.decode_image(dec.flatten(0, 1), features).reshape(n, t, *images.shape[2:])
         return SequenceOutput(joint_out, self.decode_joints(joint_out), enc_points, dec, pred_images)
 

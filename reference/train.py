@@ -9,6 +9,7 @@ optimiser state; augmentation noise is drawn from a generator seeded by
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -150,6 +151,21 @@ class TrainResult:
     final_losses: dict[str, float]
 
 
+@contextlib.contextmanager
+def flush_denormals():
+    """Flushes subnormal floats to zero while training.
+
+    The heatmaps exp(-d^2 / 0.1) and the temperature-1e-4 softmax produce
+    subnormals, on which x86 arithmetic is slow: flushing them halves a
+    training epoch on 2 CPU cores and changes no value above 1.2e-38.
+    """
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
 def _distributed() -> tuple[int, int]:
     """(rank, world size) under torchrun; (0, 1) otherwise."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
@@ -164,6 +180,13 @@ def train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir:
           resume: bool = False, device: str = "cpu", progress: bool = True,
           on_epoch_end: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
     """Trains one model; writes RUN_DIR/{checkpoint, metrics.jsonl, loss_curve.png, run.json}."""
+    with flush_denormals():
+        return _train(model_config, data, out_dir, cfg, resume, device, progress, on_epoch_end)
+
+
+def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir: str | os.PathLike, cfg: TrainConfig,
+           resume: bool, device: str, progress: bool,
+           on_epoch_end: Callable[[int, dict[str, float]], None] | None) -> TrainResult:
     dataset = data if isinstance(data, Dataset) else load_dataset(data)
     n, steps, d = dataset.shape
     if d != model_config.joint_dim:

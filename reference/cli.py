@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -25,9 +26,10 @@ def _train(args: argparse.Namespace) -> None:
     config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed)
     result = train(config, data, args.out, cfg, resume=args.resume, device=args.device)
-    print(json.dumps({"run_dir": str(result.run_dir.root), "epochs_run": result.epochs_run,
-                      "seconds_per_epoch": round(result.seconds_per_epoch, 3),
-                      "frames_per_second": round(result.frames_per_second, 1), "final_losses": result.final_losses}, indent=2))
+    if int(os.environ.get("RANK", "0")) == 0:  # one report under torchrun
+        print(json.dumps({"run_dir": str(result.run_dir.root), "epochs_run": result.epochs_run,
+                          "seconds_per_epoch": round(result.seconds_per_epoch, 3),
+                          "frames_per_second": round(result.frames_per_second, 1), "final_losses": result.final_losses}, indent=2))
 
 
 def _export(args: argparse.Namespace) -> None:

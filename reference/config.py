@@ -107,6 +107,8 @@ class TrainConfig:
     # amplify bf16 rounding of its logits 1e4-fold.
     precision: Literal["fp32", "bf16"] = "fp32"
     channels_last: bool = False
+    # Subnormals from the heatmaps and the 1e-4 softmax make x86 arithmetic slow; flush them.
+    flush_denormals: bool = True
     checkpoint_every: int = 50
     seed: int = 0
 
@@ -118,10 +120,12 @@ class TrainConfig:
 
 
 PRESETS: dict[str, TrainConfig] = {
-    # Minutes on 2 CPU cores: enough for a closed loop that follows the data's shape.
-    "quick": TrainConfig(epochs=50, point_loss_ramp_epochs=20, checkpoint_every=10, precision="bf16", channels_last=True),
-    # About two hours on 2 CPU cores (see README, "Training throughput").
-    "paper": TrainConfig(epochs=800, point_loss_ramp_epochs=100, checkpoint_every=25, precision="bf16", channels_last=True),
+    # batch_size 1: three optimiser steps per epoch of three sequences, and on 2 CPU cores
+    # an epoch is faster than with one batch of three (smaller activations stay in cache).
+    # quick: minutes on 2 CPU cores, to see the pipeline work end to end.
+    "quick": TrainConfig(epochs=50, batch_size=1, point_loss_ramp_epochs=20, checkpoint_every=10, precision="bf16", channels_last=True),
+    # paper: about two hours on 2 CPU cores (see README, "Training throughput").
+    "paper": TrainConfig(epochs=1200, batch_size=1, point_loss_ramp_epochs=100, checkpoint_every=25, precision="bf16", channels_last=True),
 }
 
 

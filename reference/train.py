@@ -152,14 +152,14 @@ class TrainResult:
 
 
 @contextlib.contextmanager
-def flush_denormals():
+def flush_denormals(enabled: bool):
     """Flushes subnormal floats to zero while training.
 
     The heatmaps exp(-d^2 / 0.1) and the temperature-1e-4 softmax produce
     subnormals, on which x86 arithmetic is slow: flushing them halves a
     training epoch on 2 CPU cores and changes no value above 1.2e-38.
     """
-    torch.set_flush_denormal(True)
+    torch.set_flush_denormal(enabled)
     try:
         yield
     finally:
@@ -180,7 +180,7 @@ def train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir:
           resume: bool = False, device: str = "cpu", progress: bool = True,
           on_epoch_end: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
     """Trains one model; writes RUN_DIR/{checkpoint, metrics.jsonl, loss_curve.png, run.json}."""
-    with flush_denormals():
+    with flush_denormals(cfg.flush_denormals):
         return _train(model_config, data, out_dir, cfg, resume, device, progress, on_epoch_end)
 
 
@@ -269,6 +269,10 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             for key, value in parts.items():
                 sums[key] += value.item() / len(batches)
             sums["loss"] += loss.item() / len(batches)
+        if world > 1:  # log the mean over all ranks' shards
+            totals = torch.tensor(list(sums.values()), dtype=torch.float64)
+            dist.all_reduce(totals)
+            sums = dict(zip(sums, (totals / world).tolist()))
         elapsed = time.perf_counter() - tic
         seconds.append(elapsed)
         losses = sums
@@ -284,6 +288,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.epochs:
             save(epoch + 1)
     bar.close()
+    if world > 1:
+        dist.destroy_process_group()
     mean_seconds = float(np.mean(seconds)) if seconds else math.nan
     return TrainResult(model.cpu(), run, len(seconds), mean_seconds, n * steps / mean_seconds if seconds else math.nan, losses)
 

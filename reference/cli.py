@@ -28,8 +28,8 @@ def _train(args: argparse.Namespace) -> None:
     result = train(config, data, args.out, cfg, resume=args.resume, device=args.device)
     if int(os.environ.get("RANK", "0")) == 0:  # one report under torchrun
         print(json.dumps({"run_dir": str(result.run_dir.root), "epochs_run": result.epochs_run,
-                          "seconds_per_epoch": round(result.seconds_per_epoch, 3),
-                          "frames_per_second": round(result.frames_per_second, 1), "final_losses": result.final_losses}, indent=2))
+                          "seconds_per_epoch": result.seconds_per_epoch, "frames_per_second": result.frames_per_second,
+                          "final_losses": result.final_losses}, indent=2))
 
 
 def _export(args: argparse.Namespace) -> None:

@@ -124,8 +124,8 @@ PRESETS: dict[str, TrainConfig] = {
     # an epoch is faster than with one batch of three (smaller activations stay in cache).
     # quick: minutes on 2 CPU cores, to see the pipeline work end to end.
     "quick": TrainConfig(epochs=50, batch_size=1, point_loss_ramp_epochs=20, checkpoint_every=10, precision="bf16", channels_last=True),
-    # paper: about two hours on 2 CPU cores (see README, "Training throughput").
-    "paper": TrainConfig(epochs=1200, batch_size=1, point_loss_ramp_epochs=100, checkpoint_every=25, precision="bf16", channels_last=True),
+    # paper: 80 to 100 minutes on 2 CPU cores (see README, "Training throughput").
+    "paper": TrainConfig(epochs=800, batch_size=1, point_loss_ramp_epochs=100, checkpoint_every=25, precision="bf16", channels_last=True),
 }
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import math
 import os
 import time
 from dataclasses import dataclass
@@ -146,8 +145,8 @@ class TrainResult:
     model: DPLModel
     run_dir: RunDir
     epochs_run: int
-    seconds_per_epoch: float
-    frames_per_second: float
+    seconds_per_epoch: float | None  # None when a resumed run had no epoch left
+    frames_per_second: float | None
     final_losses: dict[str, float]
 
 
@@ -290,8 +289,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     bar.close()
     if world > 1:
         dist.destroy_process_group()
-    mean_seconds = float(np.mean(seconds)) if seconds else math.nan
-    return TrainResult(model.cpu(), run, len(seconds), mean_seconds, n * steps / mean_seconds if seconds else math.nan, losses)
+    mean_seconds = float(np.mean(seconds)) if seconds else None
+    return TrainResult(model.cpu(), run, len(seconds), mean_seconds, n * steps / mean_seconds if seconds else None, losses)
 
 
 def _truncate_metrics(path: Path, last_epoch: int) -> None:

@@ -1,8 +1,23 @@
 //! hsarnn: inference engine for the deep-predictive-learning motion models of
-//! "Achieving Faster and More Accurate Operation of Deep Predictive Learning".
+//! "Achieving Faster and More Accurate Operation of Deep Predictive Learning"
+//! (SARNN, HSARNN, SARNNST, HSARNNST), verified against the PyTorch reference
+//! in `reference/`.
 //!
-//! This first version holds the interchange constants shared with the PyTorch
-//! reference; the engine itself (ops, models, artifact loading) follows.
+//! Load an artifact with [`Model::load`], wrap it in an [`Engine`] and call
+//! [`Engine::step`] once per control period.
+
+pub mod artifact;
+pub mod config;
+pub mod error;
+pub mod model;
+pub mod ops;
+pub mod scalar;
+
+pub use artifact::Artifact;
+pub use config::ModelConfig;
+pub use error::{ArtifactError, StepError};
+pub use model::{Engine, Image, Mode, Model, StepOutput};
+pub use scalar::Scalar;
 
 /// Version of the `.safetensors` model artifact layout this crate reads.
 /// Must equal `reference.artifact.FORMAT_VERSION`; an artifact with a newer

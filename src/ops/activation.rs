@@ -1,0 +1,30 @@
+//! Element-wise activations.
+
+use crate::scalar::Scalar;
+
+/// PyTorch's LeakyReLU: x if x > 0, else slope * x.
+pub fn leaky_relu<T: Scalar>(x: &mut [T], slope: T) {
+    for v in x {
+        if !(*v > T::ZERO) {
+            *v *= slope;
+        }
+    }
+}
+
+pub fn tanh<T: Scalar>(x: &mut [T]) {
+    for v in x {
+        *v = v.tanh();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn leaky_relu_hand_values() {
+        let mut x = [-2.0f64, 0.0, 3.0];
+        leaky_relu(&mut x, 0.3);
+        assert_eq!(x, [-2.0 * 0.3, 0.0, 3.0]);
+    }
+}

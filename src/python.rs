@@ -302,6 +302,45 @@ mod hsarnn {
         step_dict(py, result.map_err(|e| PyValueError::new_err(e.to_string()))?, size, d)
     }
 
+    /// Steps through recorded frames, feeding back the engine's own joints, as `reference.rollout.rollout`.
+    fn rollout_t<'py, T: Scalar + Element>(py: Python<'py>, engine: &mut Engine<T>, images: &Bound<'py, PyAny>, joints: &Bound<'py, PyAny>,
+                                            feedback: f64, mode: Mode) -> PyResult<Bound<'py, PyDict>> {
+        let c = &engine.model().config;
+        let ((h, w), d, k) = (c.image_size, c.joint_dim, c.k_points);
+        let images = tensor::<T>(images, "images", 4)?;
+        let joints = tensor::<T>(joints, "joints", 2)?;
+        let steps = joints.shape[0];
+        expect("images", &images.shape, &[steps, 3, h, w])?;
+        expect("joints", &joints.shape, &[steps, d])?;
+        let (mut out_joints, mut out_points, mut out_enc) = (Vec::new(), Vec::new(), Vec::new());
+        let mut out_images = Vec::new();
+        let mut x = joints.data[..d].to_vec();
+        let (a, b) = (T::from_f64(feedback), T::from_f64(1.0 - feedback));
+        for t in 0..steps {
+            if t > 0 {
+                let recorded = &joints.data[t * d..(t + 1) * d];
+                let previous = &out_joints[(t - 1) * d..t * d];
+                for j in 0..d {
+                    x[j] = a * previous[j] + b * recorded[j];
+                }
+            }
+            let frame = Image::Chw(&images.data[t * 3 * h * w..(t + 1) * 3 * h * w]);
+            let out = engine.step_normalized(frame, &x, mode).map_err(|e| PyValueError::new_err(e.to_string()))?;
+            out_joints.extend_from_slice(out.joints_normalized);
+            out_points.extend_from_slice(out.points);
+            out_enc.extend_from_slice(out.enc_points);
+            if let Some(img) = out.image {
+                out_images.extend_from_slice(img);
+            }
+        }
+        let dict = PyDict::new(py);
+        dict.set_item("joints", output(py, out_joints, &[steps, d]))?;
+        dict.set_item("points", output(py, out_points, &[steps, 2 * k]))?;
+        dict.set_item("enc_points", output(py, out_enc, &[steps, 2 * k]))?;
+        dict.set_item("images", (mode == Mode::Full).then(|| output(py, out_images, &[steps, 3, h, w])))?;
+        Ok(dict)
+    }
+
     #[pymethods]
     impl PyModel {
         #[new]
@@ -324,6 +363,20 @@ mod hsarnn {
             match &mut self.engine {
                 AnyEngine::F32(e) => step_t(py, e, image, joints, mode, normalized),
                 AnyEngine::F64(e) => step_t(py, e, image, joints, mode, normalized),
+            }
+        }
+
+        /// Resets, then steps through images (T, 3, H, W) in [0, 1] from normalised joints (T, D):
+        /// the input at step t > 0 is feedback * previous prediction + (1 - feedback) * joints[t].
+        /// Returns normalised joints, points and enc_points over T (and images in full mode).
+        #[pyo3(signature = (images, joints, feedback = 1.0, mode = "control"))]
+        fn rollout<'py>(&mut self, py: Python<'py>, images: &Bound<'py, PyAny>, joints: &Bound<'py, PyAny>, feedback: f64,
+                        mode: &str) -> PyResult<Bound<'py, PyDict>> {
+            let mode = parse_mode(mode)?;
+            self.reset();
+            match &mut self.engine {
+                AnyEngine::F32(e) => rollout_t(py, e, images, joints, feedback, mode),
+                AnyEngine::F64(e) => rollout_t(py, e, images, joints, feedback, mode),
             }
         }
 

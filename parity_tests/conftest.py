@@ -1,0 +1,34 @@
+"""Collects the measured max errors of the parity suite into one Markdown table,
+written to target/parity_table.md and printed at the end of the run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROWS: list[tuple[str, str, str, str, float, float]] = []
+TABLE = Path(__file__).resolve().parent.parent / "target" / "parity_table.md"
+
+
+class Recorder:
+    def __call__(self, section: str, item: str, dtype: str, quantity: str, error: float, tolerance: float) -> None:
+        ROWS.append((section, item, dtype, quantity, error, tolerance))
+
+
+@pytest.fixture(scope="session")
+def record() -> Recorder:
+    return Recorder()
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not ROWS:
+        return
+    lines = ["| section | item | dtype | quantity | max error | tolerance |", "|---|---|---|---|---|---|"]
+    for section, item, dtype, quantity, error, tol in sorted(ROWS):
+        lines.append(f"| {section} | {item} | {dtype} | {quantity} | {error:.3g} | {tol:.3g} |")
+    text = "\n".join(lines) + "\n"
+    TABLE.parent.mkdir(exist_ok=True)
+    TABLE.write_text(text)
+    terminalreporter.write_sep("=", f"parity: measured max errors (also in {TABLE.relative_to(TABLE.parent.parent)})")
+    terminalreporter.write(text)

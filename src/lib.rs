@@ -8,6 +8,7 @@
 
 pub mod artifact;
 pub mod config;
+pub mod dataset;
 pub mod error;
 pub mod model;
 pub mod ops;

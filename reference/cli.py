@@ -37,6 +37,7 @@ def _export(args: argparse.Namespace) -> None:
 
     from .artifact import save_artifact
     from .model import DPLModel
+    from .onnx_export import export_onnx
     from .train import load_checkpoint
 
     ckpt = load_checkpoint(args.checkpoint)
@@ -44,6 +45,9 @@ def _export(args: argparse.Namespace) -> None:
     model.load_state_dict(ckpt["model"])
     save_artifact(model, np.asarray(ckpt["joint_bounds"], dtype=np.float32), args.out)
     print(f"wrote {args.out} ({model.config.name}, epoch {ckpt['epoch']})")
+    if args.onnx:
+        export_onnx(model, args.onnx, with_image=True)
+        print(f"wrote {args.onnx} (one full step; state as inputs state0.. and outputs new_state0..)")
 
 
 def _replay(args: argparse.Namespace) -> None:
@@ -91,6 +95,15 @@ def _plot_replay(recorded, predicted, title: str, path: Path) -> None:
     plt.close(fig)
 
 
+def _bench(args: argparse.Namespace) -> None:
+    from .bench import markdown, run_bench, write
+
+    results = run_bench(args.model, threads=args.threads, steps=args.steps, warmup=args.warmup)
+    if args.out:
+        write(results, args.out)
+    print(markdown(results))
+
+
 def _synth(args: argparse.Namespace) -> None:
     from .data import save_dataset, synthetic_dataset
 
@@ -117,6 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="write the single-file .safetensors artifact of a checkpoint")
     p.add_argument("checkpoint", type=Path, help="RUN_DIR/checkpoint, or RUN_DIR")
     p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--onnx", type=Path, help="also write an ONNX graph of one step")
     p.set_defaults(func=_export)
 
     p = sub.add_parser("replay", help="closed-loop rollout of an artifact over a dataset's recorded images")
@@ -125,6 +139,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="directory for replay.json, replay.png, predicted_joints.npy")
     p.add_argument("--feedback", type=float, default=1.0, help="1: feed back the model's own joints; 0: the recorded ones")
     p.set_defaults(func=_replay)
+
+    p = sub.add_parser("bench", help="per-step latency: PyTorch eager, TorchScript, ONNX Runtime and the Rust engine")
+    p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--warmup", type=int, default=30)
+    p.add_argument("--out", type=Path, help="directory for bench.json and bench.md")
+    p.set_defaults(func=_bench)
 
     p = sub.add_parser("synth", help="write a synthetic EIPL-layout dataset (a stand-in until the simulator exists)")
     p.add_argument("--out", required=True, type=Path)

@@ -341,6 +341,23 @@ mod hsarnn {
         Ok(dict)
     }
 
+    fn time_t<'py, T: Scalar + Element>(py: Python<'py>, engine: &mut Engine<T>, image: &Bound<'py, PyAny>, joints: &Bound<'py, PyAny>,
+                                         steps: usize, mode: Mode, warmup: usize) -> PyResult<Bound<'py, PyAny>> {
+        let (h, w) = engine.model().config.image_size;
+        let image = tensor::<T>(image, "image", 3)?;
+        expect("image", &image.shape, &[3, h, w])?;
+        let joints = tensor::<T>(joints, "joints", 1)?;
+        let mut seconds = Vec::with_capacity(steps);
+        for i in 0..warmup + steps {
+            let tic = std::time::Instant::now();
+            engine.step_normalized(Image::Chw(&image.data), &joints.data, mode).map_err(|e| PyValueError::new_err(e.to_string()))?;
+            if i >= warmup {
+                seconds.push(tic.elapsed().as_secs_f64());
+            }
+        }
+        Ok(output(py, seconds, &[steps]).into_any())
+    }
+
     #[pymethods]
     impl PyModel {
         #[new]
@@ -377,6 +394,18 @@ mod hsarnn {
             match &mut self.engine {
                 AnyEngine::F32(e) => rollout_t(py, e, images, joints, feedback, mode),
                 AnyEngine::F64(e) => rollout_t(py, e, images, joints, feedback, mode),
+            }
+        }
+
+        /// Times `steps` engine steps inside Rust (no Python in the loop) on one frame (3, H, W) and
+        /// normalised joints, after `warmup` untimed ones; returns the seconds of each step.
+        #[pyo3(signature = (image, joints, steps, mode = "full", warmup = 10))]
+        fn time_steps<'py>(&mut self, py: Python<'py>, image: &Bound<'py, PyAny>, joints: &Bound<'py, PyAny>, steps: usize,
+                           mode: &str, warmup: usize) -> PyResult<Bound<'py, PyAny>> {
+            let mode = parse_mode(mode)?;
+            match &mut self.engine {
+                AnyEngine::F32(e) => time_t(py, e, image, joints, steps, mode, warmup),
+                AnyEngine::F64(e) => time_t(py, e, image, joints, steps, mode, warmup),
             }
         }
 

@@ -22,10 +22,12 @@ pub trait Scalar:
 {
     const ZERO: Self;
     const ONE: Self;
-    /// Below this argument `exp` is subnormal or zero. The engine returns 0
-    /// there instead: subnormal arithmetic is orders of magnitude slower on
-    /// x86, and a weight under 1.2e-38 (f32) cannot change a sum of weights
-    /// that includes the maximum's 1.
+    /// Below this argument `exp` returns 0. Subnormal arithmetic is orders of
+    /// magnitude slower on x86, and subnormals arise not only from exp itself
+    /// but from products such as weight * coordinate in the spatial softmax
+    /// (coordinates go down to 1 / 1000). exp(-80) = 1.8e-35 in f32 and
+    /// exp(-700) = 9.9e-305 in f64 stay normal after such a product, and a
+    /// weight that small cannot change a sum that includes the maximum's 1.
     const EXP_UNDERFLOW: Self;
 
     fn from_f64(v: f64) -> Self;
@@ -35,7 +37,7 @@ pub trait Scalar:
     fn tanh(self) -> Self;
     fn max(self, other: Self) -> Self;
 
-    /// exp(x), flushed to 0 where the result would be subnormal.
+    /// exp(x), or 0 below `EXP_UNDERFLOW`.
     #[inline]
     fn exp_flushed(self) -> Self {
         if self < Self::EXP_UNDERFLOW {
@@ -87,23 +89,23 @@ macro_rules! impl_scalar {
     };
 }
 
-// ln(f32::MIN_POSITIVE) = -87.34, ln(f64::MIN_POSITIVE) = -708.40
-impl_scalar!(f32, -87.3);
-impl_scalar!(f64, -708.3);
+// ln(f32::MIN_POSITIVE) = -87.34 and ln(f64::MIN_POSITIVE) = -708.40, less ln(1000) = 6.9 of headroom
+impl_scalar!(f32, -80.0);
+impl_scalar!(f64, -700.0);
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn exp_flushed_never_returns_a_subnormal() {
-        for x in [-87.2f32, -87.29, -87.31, -88.0, -100.0, -1e9] {
-            let y = x.exp_flushed();
-            assert!(y == 0.0 || y.is_normal(), "exp({x}) = {y:e}");
+    fn exp_flushed_stays_normal_after_a_product_with_a_coordinate() {
+        for x in [-79.9f32, -80.1, -87.31, -88.0, -100.0, -1e9] {
+            let y = x.exp_flushed() * (1.0 / 1000.0);
+            assert!(y == 0.0 || y.is_normal(), "exp({x}) / 1000 = {y:e}");
         }
-        for x in [-708.2f64, -708.31, -745.0] {
-            let y = x.exp_flushed();
-            assert!(y == 0.0 || y.is_normal(), "exp({x}) = {y:e}");
+        for x in [-699.9f64, -700.1, -745.0] {
+            let y = x.exp_flushed() * (1.0 / 1000.0);
+            assert!(y == 0.0 || y.is_normal(), "exp({x}) / 1000 = {y:e}");
         }
         assert_eq!(0.5f64.exp_flushed(), 0.5f64.exp());
     }

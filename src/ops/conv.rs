@@ -2,6 +2,7 @@
 //! PyTorch's `Conv2d` and `ConvTranspose2d` with those settings.
 
 use super::{matmul, view, view_mut};
+use faer::mat::MatRef;
 use crate::scalar::Scalar;
 
 /// What a stack of convolutions needs of each layer, plain or transposed.
@@ -16,22 +17,41 @@ pub trait Convolution {
     fn forward(&self, input: &[Self::Elem], height: usize, width: usize, scratch: &mut [Self::Elem], output: &mut [Self::Elem]);
 }
 
-/// Conv2d with PyTorch's weight layout (out, in, k, k), computed as
-/// im2col followed by one matrix product.
+/// Conv2d with PyTorch's weight layout (out, in, k, k).
+///
+/// With few input channels it is im2col followed by one matrix product; with
+/// more (>= `SHIFTED_MIN_CHANNELS`) it is k * k products of the weights of one
+/// kernel tap with the input shifted by that tap, accumulated, which skips
+/// writing and reading the k * k larger im2col matrix. On the encoder's layers
+/// (one thread) the shifted form took 0.37 ms against 0.54 ms for 16->32 and
+/// 0.17 ms against 0.43 ms for 32->5; for 3->16 im2col was faster (0.06 ms
+/// against 0.10 ms).
 #[derive(Debug, Clone)]
 pub struct Conv2d<T> {
-    pub weight: Vec<T>, // (out, in * k * k)
-    pub bias: Vec<T>,   // (out)
-    pub in_channels: usize,
-    pub out_channels: usize,
-    pub kernel: usize,
+    weight: Vec<T>, // (out, in * k * k), PyTorch's layout
+    taps: Vec<T>,   // (k * k, out, in): the weights of each kernel tap as one matrix
+    bias: Vec<T>,   // (out)
+    in_channels: usize,
+    out_channels: usize,
+    kernel: usize,
 }
+
+const SHIFTED_MIN_CHANNELS: usize = 8;
 
 impl<T: Scalar> Convolution for Conv2d<T> {
     type Elem = T;
 
     fn new(weight: Vec<T>, bias: Vec<T>, in_channels: usize, out_channels: usize, kernel: usize) -> Self {
-        Self { weight, bias, in_channels, out_channels, kernel }
+        let taps_per_kernel = kernel * kernel;
+        let mut taps = vec![T::ZERO; weight.len()];
+        for o in 0..out_channels {
+            for c in 0..in_channels {
+                for t in 0..taps_per_kernel {
+                    taps[(t * out_channels + o) * in_channels + c] = weight[(o * in_channels + c) * taps_per_kernel + t];
+                }
+            }
+        }
+        Self { weight, taps, bias, in_channels, out_channels, kernel }
     }
 
     fn out_channels(&self) -> usize {
@@ -42,13 +62,31 @@ impl<T: Scalar> Convolution for Conv2d<T> {
         (height + 1 - self.kernel, width + 1 - self.kernel)
     }
 
-    /// The im2col matrix: (in * k * k) rows by (output pixels) columns.
+    /// The im2col matrix, (in * k * k) x (output pixels); or the shifted products, out x (rows * input width).
     fn scratch_len(&self, height: usize, width: usize) -> usize {
         let (ho, wo) = self.output_size(height, width);
-        self.in_channels * self.kernel * self.kernel * ho * wo
+        if self.shifted() {
+            self.out_channels * ho * width
+        } else {
+            self.in_channels * self.kernel * self.kernel * ho * wo
+        }
     }
 
     fn forward(&self, input: &[T], height: usize, width: usize, scratch: &mut [T], output: &mut [T]) {
+        if self.shifted() {
+            self.forward_shifted(input, height, width, scratch, output);
+        } else {
+            self.forward_im2col(input, height, width, scratch, output);
+        }
+    }
+}
+
+impl<T: Scalar> Conv2d<T> {
+    fn shifted(&self) -> bool {
+        self.in_channels >= SHIFTED_MIN_CHANNELS
+    }
+
+    fn forward_im2col(&self, input: &[T], height: usize, width: usize, scratch: &mut [T], output: &mut [T]) {
         let k = self.kernel;
         let (ho, wo) = self.output_size(height, width);
         let n = ho * wo;
@@ -75,66 +113,90 @@ impl<T: Scalar> Convolution for Conv2d<T> {
             true,
         );
     }
+
+    /// Output pixel (y, x) is column y * width + x of `out x l` products, l = (ho - 1) * width + wo:
+    /// for tap (ky, kx) the input, read from offset ky * width + kx, is an (in x l) matrix with row
+    /// stride height * width. Columns with x >= wo straddle two rows and are dropped.
+    fn forward_shifted(&self, input: &[T], height: usize, width: usize, scratch: &mut [T], output: &mut [T]) {
+        let k = self.kernel;
+        let (ho, wo) = self.output_size(height, width);
+        let (cin, cout) = (self.in_channels, self.out_channels);
+        let l = (ho - 1) * width + wo;
+        for t in 0..k * k {
+            let (ky, kx) = (t / k, t % k);
+            let rhs = MatRef::from_row_major_slice_with_stride(&input[ky * width + kx..], cin, l, height * width);
+            matmul(view_mut(scratch, cout, l), view(&self.taps[t * cout * cin..], cout, cin), rhs, t > 0);
+        }
+        for o in 0..cout {
+            for y in 0..ho {
+                let src = &scratch[o * l + y * width..][..wo];
+                let dst = &mut output[(o * ho + y) * wo..][..wo];
+                for (d, s) in dst.iter_mut().zip(src) {
+                    *d = *s + self.bias[o];
+                }
+            }
+        }
+    }
 }
 
-/// ConvTranspose2d with PyTorch's weight layout (in, out, k, k), computed as
-/// one matrix product (weight^T x input) followed by col2im accumulation.
+/// ConvTranspose2d with PyTorch's weight layout (in, out, k, k): the Conv2d of
+/// the input padded by k - 1 zeros with the kernel flipped and its channel
+/// axes swapped, which lets it use the shifted products too. (The direct form,
+/// weight^T x input then a col2im scatter, wrote a k * k larger matrix.)
 #[derive(Debug, Clone)]
 pub struct ConvTranspose2d<T> {
-    pub weight: Vec<T>, // (in, out * k * k)
-    pub bias: Vec<T>,   // (out)
-    pub in_channels: usize,
-    pub out_channels: usize,
-    pub kernel: usize,
+    conv: Conv2d<T>,
+}
+
+impl<T: Scalar> ConvTranspose2d<T> {
+    fn padded_len(&self, height: usize, width: usize) -> usize {
+        let p = 2 * (self.conv.kernel - 1);
+        self.conv.in_channels * (height + p) * (width + p)
+    }
 }
 
 impl<T: Scalar> Convolution for ConvTranspose2d<T> {
     type Elem = T;
 
     fn new(weight: Vec<T>, bias: Vec<T>, in_channels: usize, out_channels: usize, kernel: usize) -> Self {
-        Self { weight, bias, in_channels, out_channels, kernel }
-    }
-
-    fn out_channels(&self) -> usize {
-        self.out_channels
-    }
-
-    fn output_size(&self, height: usize, width: usize) -> (usize, usize) {
-        (height + self.kernel - 1, width + self.kernel - 1)
-    }
-
-    /// The weight^T x input product: (out * k * k) rows by (input pixels) columns.
-    fn scratch_len(&self, height: usize, width: usize) -> usize {
-        self.out_channels * self.kernel * self.kernel * height * width
-    }
-
-    fn forward(&self, input: &[T], height: usize, width: usize, scratch: &mut [T], output: &mut [T]) {
-        let k = self.kernel;
-        let n = height * width;
-        let rows = self.out_channels * k * k;
-        // cols[(o, ky, kx), (y, x)] = sum_c weight[c, o, ky, kx] * input[c, y, x]
-        matmul(
-            view_mut(scratch, rows, n),
-            view(&self.weight, self.in_channels, rows).transpose(),
-            view(input, self.in_channels, n),
-            false,
-        );
-        let (ho, wo) = self.output_size(height, width);
-        for (o, b) in self.bias.iter().enumerate() {
-            let plane = &mut output[o * ho * wo..(o + 1) * ho * wo];
-            plane.fill(*b);
-            for ky in 0..k {
-                for kx in 0..k {
-                    let col = &scratch[((o * k + ky) * k + kx) * n..][..n];
-                    for y in 0..height {
-                        let dst = &mut plane[(y + ky) * wo + kx..][..width];
-                        for (d, s) in dst.iter_mut().zip(&col[y * width..(y + 1) * width]) {
-                            *d += *s;
-                        }
-                    }
+        let kk = kernel * kernel;
+        let mut flipped = vec![T::ZERO; weight.len()];
+        for c in 0..in_channels {
+            for o in 0..out_channels {
+                for t in 0..kk {
+                    flipped[(o * in_channels + c) * kk + (kk - 1 - t)] = weight[(c * out_channels + o) * kk + t];
                 }
             }
         }
+        Self { conv: Conv2d::new(flipped, bias, in_channels, out_channels, kernel) }
+    }
+
+    fn out_channels(&self) -> usize {
+        self.conv.out_channels
+    }
+
+    fn output_size(&self, height: usize, width: usize) -> (usize, usize) {
+        (height + self.conv.kernel - 1, width + self.conv.kernel - 1)
+    }
+
+    /// The padded input, then the inner convolution's scratch.
+    fn scratch_len(&self, height: usize, width: usize) -> usize {
+        let p = 2 * (self.conv.kernel - 1);
+        self.padded_len(height, width) + self.conv.scratch_len(height + p, width + p)
+    }
+
+    fn forward(&self, input: &[T], height: usize, width: usize, scratch: &mut [T], output: &mut [T]) {
+        let pad = self.conv.kernel - 1;
+        let (hp, wp) = (height + 2 * pad, width + 2 * pad);
+        let (padded, rest) = scratch.split_at_mut(self.padded_len(height, width));
+        padded.fill(T::ZERO);
+        for c in 0..self.conv.in_channels {
+            for y in 0..height {
+                let src = &input[(c * height + y) * width..][..width];
+                padded[(c * hp + y + pad) * wp + pad..][..width].copy_from_slice(src);
+            }
+        }
+        self.conv.forward(padded, hp, wp, rest, output);
     }
 }
 
@@ -145,7 +207,7 @@ mod tests {
     #[test]
     fn conv2d_hand_computed() {
         // one 3x3 input, one 2x2 kernel [[1, 2], [3, 4]], bias 0.5
-        let conv = Conv2d { weight: vec![1.0f64, 2.0, 3.0, 4.0], bias: vec![0.5], in_channels: 1, out_channels: 1, kernel: 2 };
+        let conv = Conv2d::new(vec![1.0f64, 2.0, 3.0, 4.0], vec![0.5], 1, 1, 2);
         let input = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0];
         let mut scratch = vec![0.0; conv.scratch_len(3, 3)];
         let mut out = [0.0; 4];
@@ -155,9 +217,24 @@ mod tests {
     }
 
     #[test]
+    fn shifted_and_im2col_forms_agree() {
+        // 9 input channels selects the shifted form; the same weights on im2col must agree
+        let (cin, cout, h, w) = (9, 4, 7, 6);
+        let weight: Vec<f64> = (0..cout * cin * 9).map(|i| ((i * 37) % 17) as f64 - 8.0).collect();
+        let input: Vec<f64> = (0..cin * h * w).map(|i| ((i * 13) % 11) as f64 - 5.0).collect();
+        let conv = Conv2d::new(weight, vec![0.5; cout], cin, cout, 3);
+        assert!(conv.shifted());
+        let mut scratch = vec![0.0; conv.scratch_len(h, w).max(cin * 9 * 5 * 4)];
+        let (mut a, mut b) = (vec![0.0; cout * 5 * 4], vec![0.0; cout * 5 * 4]);
+        conv.forward_shifted(&input, h, w, &mut scratch, &mut a);
+        conv.forward_im2col(&input, h, w, &mut scratch, &mut b);
+        assert_eq!(a, b); // small integers: both sums are exact
+    }
+
+    #[test]
     fn conv_transpose2d_hand_computed() {
         // a 1x1 input of value 2 spreads the kernel: out = bias + 2 * kernel
-        let convt = ConvTranspose2d { weight: vec![1.0f64, 2.0, 3.0, 4.0], bias: vec![-1.0], in_channels: 1, out_channels: 1, kernel: 2 };
+        let convt = ConvTranspose2d::new(vec![1.0f64, 2.0, 3.0, 4.0], vec![-1.0], 1, 1, 2);
         let mut scratch = vec![0.0; convt.scratch_len(1, 1)];
         let mut out = [0.0; 4];
         convt.forward(&[2.0], 1, 1, &mut scratch, &mut out);

@@ -17,6 +17,26 @@ use faer::{Accum, Par};
 pub(crate) fn matmul<T: Scalar>(dst: MatMut<'_, T>, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>, accumulate: bool) {
     let accum = if accumulate { Accum::Add } else { Accum::Replace };
     faer::linalg::matmul::matmul(dst, accum, lhs, rhs, T::ONE, Par::Seq);
+    clear_upper_vector_state();
+}
+
+/// faer's kernels leave the upper halves of the AVX registers dirty; the
+/// scalar SSE code that follows (and each call into libm's VEX-encoded expf)
+/// then pays a state-transition penalty per instruction. Measured: the
+/// spatial softmax of a flat frame took 2 ms instead of 0.06 ms.
+#[inline]
+fn clear_upper_vector_state() {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx")]
+        unsafe fn zero_upper() {
+            std::arch::x86_64::_mm256_zeroupper();
+        }
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU supports AVX, checked just above.
+            unsafe { zero_upper() }
+        }
+    }
 }
 
 /// A row-major `rows x cols` view of a slice.

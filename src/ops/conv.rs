@@ -2,7 +2,12 @@
 //! PyTorch's `Conv2d` and `ConvTranspose2d` with those settings.
 
 use super::{matmul, view, view_mut};
-use faer::mat::MatRef;
+use faer::mat::{MatMut, MatRef};
+
+/// Output columns per block of the shifted products: the block's accumulator
+/// stays in cache across the k * k taps. Of 128..4096 (and unblocked), 256 was
+/// fastest for the 64x64 models on one thread (control step 0.74 -> 0.66 ms).
+const SHIFTED_BLOCK: usize = 256;
 use crate::scalar::Scalar;
 
 /// What a stack of convolutions needs of each layer, plain or transposed.
@@ -24,8 +29,8 @@ pub trait Convolution {
 /// kernel tap with the input shifted by that tap, accumulated, which skips
 /// writing and reading the k * k larger im2col matrix. On the encoder's layers
 /// (one thread) the shifted form took 0.37 ms against 0.54 ms for 16->32 and
-/// 0.17 ms against 0.43 ms for 32->5; for 3->16 im2col was faster (0.06 ms
-/// against 0.10 ms).
+/// 0.17 ms against 0.43 ms for 32->5 (before blocking, see `SHIFTED_BLOCK`);
+/// for 3->16 im2col was faster (0.06 ms against 0.10 ms).
 #[derive(Debug, Clone)]
 pub struct Conv2d<T> {
     weight: Vec<T>, // (out, in * k * k), PyTorch's layout
@@ -122,10 +127,18 @@ impl<T: Scalar> Conv2d<T> {
         let (ho, wo) = self.output_size(height, width);
         let (cin, cout) = (self.in_channels, self.out_channels);
         let l = (ho - 1) * width + wo;
-        for t in 0..k * k {
-            let (ky, kx) = (t / k, t % k);
-            let rhs = MatRef::from_row_major_slice_with_stride(&input[ky * width + kx..], cin, l, height * width);
-            matmul(view_mut(scratch, cout, l), view(&self.taps[t * cout * cin..], cout, cin), rhs, t > 0);
+        let mut start = 0;
+        while start < l {
+            // a block of output columns stays in cache across the k * k accumulations
+            let cols = SHIFTED_BLOCK.min(l - start);
+            for t in 0..k * k {
+                let (ky, kx) = (t / k, t % k);
+                let rhs = MatRef::from_row_major_slice_with_stride(&input[start + ky * width + kx..], cin, cols, height * width);
+                // faer 0.24.4's from_row_major_slice_with_stride_mut builds a column-major view; transpose instead
+                let dst = MatMut::from_column_major_slice_with_stride_mut(&mut scratch[start..], cols, cout, l).transpose_mut();
+                matmul(dst, view(&self.taps[t * cout * cin..], cout, cin), rhs, t > 0);
+            }
+            start += cols;
         }
         for o in 0..cout {
             for y in 0..ho {

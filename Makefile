@@ -8,9 +8,14 @@ MATURIN := $(shell sed -n 's/.*"\(maturin==[^"]*\)".*/\1/p' pyproject.toml | hea
 RUST_SOURCES := $(shell find src -name '*.rs') Cargo.toml
 DEMO    := demo_out
 
+RT      := target/release/hsarnn-rt
+
 .PHONY: setup demo test clean
 
-setup: $(VENV)/.built
+setup: $(VENV)/.built $(RT)
+
+$(RT): $(RUST_SOURCES)
+	cargo build --release --bin hsarnn-rt
 
 $(PY):
 	python3 -m venv $(VENV)
@@ -30,12 +35,16 @@ test: setup
 	cargo test --release
 	$(PY) -m pytest
 
-# Synthetic data -> train (quick preset) -> export the artifact -> closed-loop replay.
+# Synthetic data -> train (quick preset) -> export the artifact -> closed-loop replay
+# -> the same artifact in the Rust engine without Python -> latency against the peers.
 demo: setup
 	@test -f $(DEMO)/data/joints.npy || $(VENV)/bin/hsarnn synth --out $(DEMO)/data
 	$(VENV)/bin/hsarnn train --model hsarnnst --data $(DEMO)/data --out $(DEMO)/run --preset quick --resume
 	$(VENV)/bin/hsarnn export $(DEMO)/run/checkpoint --out $(DEMO)/hsarnnst.safetensors
 	$(VENV)/bin/hsarnn replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --out $(DEMO)/replay
+	$(RT) replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --mode control > $(DEMO)/rt_replay.txt
+	tail -n 1 $(DEMO)/rt_replay.txt
+	$(VENV)/bin/hsarnn bench --model $(DEMO)/hsarnnst.safetensors --threads 1 --out $(DEMO)/bench
 
 clean:
 	rm -rf $(VENV) target $(DEMO)

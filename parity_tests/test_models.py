@@ -37,17 +37,19 @@ def artifact(request, data, tmp_path_factory):
     return name, weights, path
 
 
-def _reference(path, dtype):
+def _pair(path, dtype):
+    """The reference model and the Rust engine of one artifact, both in `dtype`, and the torch dtype."""
     model = load_artifact(path).model
-    return model.double() if dtype == "f64" else model
+    rust = hsarnn.Model(str(path), "float64" if dtype == "f64" else "float32")
+    if dtype == "f64":
+        return model.double(), rust, torch.float64
+    return model, rust, torch.float32
 
 
 @pytest.mark.parametrize("dtype", ["f32", "f64"])
 def test_steps_match(artifact, data, dtype, record):
     name, weights, path = artifact
-    ref = _reference(path, dtype)
-    rust = hsarnn.Model(str(path), "float64" if dtype == "f64" else "float32")
-    tdtype = torch.float64 if dtype == "f64" else torch.float32
+    ref, rust, tdtype = _pair(path, dtype)
     images, joints = data.image_tensor()[0].to(tdtype), data.joint_tensor()[0].to(tdtype)
     state = None
     for t in range(3):  # three steps, so the recurrent state is exercised too
@@ -80,9 +82,7 @@ def test_steps_match(artifact, data, dtype, record):
 @pytest.mark.parametrize("dtype", ["f32", "f64"])
 def test_closed_loop_rollout_matches(artifact, data, dtype, record):
     name, weights, path = artifact
-    ref = _reference(path, dtype)
-    rust = hsarnn.Model(str(path), "float64" if dtype == "f64" else "float32")
-    tdtype = torch.float64 if dtype == "f64" else torch.float32
+    ref, rust, tdtype = _pair(path, dtype)
     images, joints = data.image_tensor()[1:2].to(tdtype), data.joint_tensor()[1:2].to(tdtype)
     expected = rollout(ref, images, joints, feedback=1.0, with_image=False).joints[0].numpy()
     actual = rust.rollout(images[0].numpy(), joints[0].numpy(), 1.0, "control")["joints"]

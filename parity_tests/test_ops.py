@@ -29,25 +29,23 @@ def rand(*shape, dtype="f64", seed=0):
 CONV_SHAPES = [(1, 3, 64, 64, 16), (2, 16, 12, 10, 32), (3, 32, 9, 7, 5), (1, 1, 3, 3, 1)]
 
 
+CONVS = {  # name: (PyTorch op, engine op, weight shape from (in, out))
+    "conv2d": (F.conv2d, hsarnn.conv2d, lambda c, o: (o, c, 3, 3)),
+    "conv_transpose2d": (F.conv_transpose2d, hsarnn.conv_transpose2d, lambda c, o: (c, o, 3, 3)),
+}
+
+
+@pytest.mark.parametrize("op", CONVS)
 @pytest.mark.parametrize("dtype", DTYPES)
 @pytest.mark.parametrize("n,c,h,w,o", CONV_SHAPES)
-def test_conv2d(dtype, n, c, h, w, o, record):
-    x, weight, bias = rand(n, c, h, w, dtype=dtype), rand(o, c, 3, 3, dtype=dtype, seed=1), rand(o, dtype=dtype, seed=2)
-    expected = F.conv2d(x, weight, bias).numpy()
-    actual = hsarnn.conv2d(x.numpy(), weight.numpy(), bias.numpy())
+def test_convolutions(op, dtype, n, c, h, w, o, record):
+    torch_op, engine_op, weight_shape = CONVS[op]
+    x, weight, bias = rand(n, c, h, w, dtype=dtype), rand(*weight_shape(c, o), dtype=dtype, seed=1), rand(o, dtype=dtype, seed=2)
+    expected = torch_op(x, weight, bias).numpy()
+    actual = engine_op(x.numpy(), weight.numpy(), bias.numpy())
     assert actual.dtype == expected.dtype
     tol = tolerance(dtype, expected)
-    record("op", "conv2d", dtype, f"{c}->{o} @ {h}x{w}", assert_close(actual, expected, tol, "conv2d"), tol)
-
-
-@pytest.mark.parametrize("dtype", DTYPES)
-@pytest.mark.parametrize("n,c,h,w,o", CONV_SHAPES)
-def test_conv_transpose2d(dtype, n, c, h, w, o, record):
-    x, weight, bias = rand(n, c, h, w, dtype=dtype), rand(c, o, 3, 3, dtype=dtype, seed=1), rand(o, dtype=dtype, seed=2)
-    expected = F.conv_transpose2d(x, weight, bias).numpy()
-    actual = hsarnn.conv_transpose2d(x.numpy(), weight.numpy(), bias.numpy())
-    tol = tolerance(dtype, expected)
-    record("op", "conv_transpose2d", dtype, f"{c}->{o} @ {h}x{w}", assert_close(actual, expected, tol, "conv_transpose2d"), tol)
+    record("op", op, dtype, f"{c}->{o} @ {h}x{w}", assert_close(actual, expected, tol, op), tol)
 
 
 @pytest.mark.parametrize("dtype", DTYPES)

@@ -111,6 +111,14 @@ def _synth(args: argparse.Namespace) -> None:
     print(f"wrote {args.out}")
 
 
+def _analyze(args: argparse.Namespace) -> None:
+    from robot.analyze import analyze
+
+    summary = analyze(args.trajectories, args.out, urdf=args.urdf, frame=args.frame, source=args.source)
+    print((args.out / "spread.md").read_text(), end="")
+    print(f"wrote {args.out / 'spread.json'} and {', '.join(summary['figures'])}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hsarnn", description="Deep predictive learning models for fast robot motion.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -147,6 +155,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--warmup", type=int, default=30)
     p.add_argument("--out", type=Path, help="directory for bench.json and bench.md")
     p.set_defaults(func=_bench)
+
+    from robot.urdf import ARM_URDF, HAND_FRAME
+
+    p = sub.add_parser("analyze", help="hand trajectories via FK and their spread across trials (YZ plane)")
+    p.add_argument("--trajectories", required=True, type=Path, help="directory of <model>/<position>.npz trial files")
+    p.add_argument("--out", required=True, type=Path, help="directory for spread.json, spread.md and hand_yz_<position>.png")
+    p.add_argument("--urdf", type=Path, default=ARM_URDF, help="robot description (default: the project's arm)")
+    p.add_argument("--frame", default=HAND_FRAME, help="hand frame (a link of the URDF)")
+    p.add_argument("--source", default="commanded", choices=("commanded", "measured"), help="joints drawn in the figures")
+    p.set_defaults(func=_analyze)
 
     p = sub.add_parser("synth", help="write a synthetic EIPL-layout dataset (a stand-in until the simulator exists)")
     p.add_argument("--out", required=True, type=Path)

@@ -29,3 +29,25 @@ pub enum StepError {
     #[error("{what}: expected {expected} values, got {found}")]
     Length { what: &'static str, expected: usize, found: usize },
 }
+
+/// A URDF that cannot be used, or a frame or joint it does not have; `source`
+/// is the file (or the name given for URDF text).
+#[derive(Debug, Error)]
+pub enum KinematicsError {
+    #[error("{path}: cannot read file: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("{urdf}: malformed URDF: {reason}")]
+    Malformed { urdf: String, reason: String },
+    #[error("{urdf}: joint {joint} names link {link}, which the URDF does not define")]
+    UnknownLink { urdf: String, joint: String, link: String },
+    #[error("{urdf}: joint {joint} is {kind}; only revolute, continuous, prismatic and fixed joints are supported")]
+    UnsupportedJoint { urdf: String, joint: String, kind: String },
+    #[error("{urdf}: no frame (link) named {frame}")]
+    UnknownFrame { urdf: String, frame: String },
+    #[error("{urdf}: no independent movable joint named {joint}")]
+    UnknownJoint { urdf: String, joint: String },
+    #[error("{urdf}: joint values missing for {joint}")]
+    MissingJoint { urdf: String, joint: String },
+    #[error("{urdf}: {found} joint values, expected a multiple of {expected} (one value per independent joint)")]
+    JointCount { urdf: String, expected: usize, found: usize },
+}

@@ -3,6 +3,9 @@
 //! (SARNN, HSARNN, SARNNST, HSARNNST), verified against the PyTorch reference
 //! in `reference/`.
 //!
+//! Forward kinematics of URDF robots (for hand trajectories) is in
+//! [`kinematics`].
+//!
 //! Load an artifact with [`Model::load`], wrap it in an [`Engine`] and call
 //! [`Engine::step`] once per control period.
 
@@ -10,13 +13,14 @@ pub mod artifact;
 pub mod config;
 pub mod dataset;
 pub mod error;
+pub mod kinematics;
 pub mod model;
 pub mod ops;
 pub mod scalar;
 
 pub use artifact::Artifact;
 pub use config::ModelConfig;
-pub use error::{ArtifactError, StepError};
+pub use error::{ArtifactError, KinematicsError, StepError};
 pub use model::{Engine, Image, Mode, Model, StepOutput};
 pub use scalar::Scalar;
 

@@ -20,6 +20,7 @@ mod hsarnn {
     use crate::ops::lstm::LstmCell;
     use crate::ops::softmax_transform::Bins;
     use crate::ops::spatial_softmax as attention;
+    use crate::kinematics::KinematicTree;
     use crate::{Engine, Image, Mode, Model, Scalar, StepOutput};
 
     #[pymodule_export]
@@ -440,6 +441,58 @@ mod hsarnn {
                 AnyEngine::F32(_) => "float32",
                 AnyEngine::F64(_) => "float64",
             }
+        }
+    }
+
+    /// Forward kinematics of a URDF: `Kinematics(path)`.
+    #[pyclass(name = "Kinematics", frozen)]
+    struct PyKinematics {
+        tree: KinematicTree,
+    }
+
+    #[pymethods]
+    impl PyKinematics {
+        #[new]
+        fn new(path: PathBuf) -> PyResult<Self> {
+            let tree = KinematicTree::from_file(&path).map_err(|e| PyValueError::new_err(e.to_string()))?;
+            Ok(Self { tree })
+        }
+
+        /// Independent movable joints, the default column order of `q`.
+        #[getter]
+        fn joint_names(&self) -> Vec<String> {
+            self.tree.joint_names().to_vec()
+        }
+
+        #[getter]
+        fn links(&self) -> Vec<String> {
+            self.tree.links().to_vec()
+        }
+
+        /// Pose of `frame` for each row of `q` (T, n) float64, whose columns are
+        /// `joint_names` (default: this URDF's order): positions (T, 3) and rotations (T, 3, 3).
+        #[pyo3(signature = (q, frame, joint_names = None))]
+        fn fk<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, frame: &str, joint_names: Option<Vec<String>>)
+                   -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+            let q = tensor::<f64>(q, "q", 2)?;
+            let (rows, cols) = (q.shape[0], q.shape[1]);
+            let err = |e: crate::KinematicsError| PyValueError::new_err(e.to_string());
+            let ordered = match joint_names {
+                None => q.data,
+                Some(names) => {
+                    if names.len() != cols {
+                        return Err(PyValueError::new_err(format!("joint_names: {} names for {cols} columns of q", names.len())));
+                    }
+                    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+                    let columns = self.tree.columns(&names).map_err(err)?;
+                    (0..rows).flat_map(|r| columns.iter().map(move |&c| (r, c))).map(|(r, c)| q.data[r * cols + c]).collect()
+                }
+            };
+            let poses = py.detach(|| self.tree.forward(frame, &ordered)).map_err(err)?;
+            let positions = poses.iter().flat_map(|p| p.translation.vector.iter().copied()).collect();
+            // nalgebra stores column-major; numpy wants rows.
+            let rotations = poses.iter().flat_map(|p| p.rotation.matrix().transpose().iter().copied().collect::<Vec<_>>()).collect();
+            Ok((output(py, positions, &[rows, 3]).into_any(), output(py, rotations, &[rows, 3, 3]).into_any()))
         }
     }
 }

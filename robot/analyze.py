@@ -1,0 +1,112 @@
+"""`hsarnn analyze`: trajectories -> hand positions (Rust FK) -> spread across
+trials in the YZ plane, as JSON, a Markdown table and figures in the style of
+the paper's Fig. 2 b-d."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .spread import yz_spread
+from .trajectories import TrialSet, find_trials, read_trials
+from .urdf import ARM_URDF, HAND_FRAME
+
+PAPER_ORDER = ("sarnn", "hsarnn", "sarnnst", "hsarnnst")
+SOURCES = ("commanded", "measured")
+
+
+def hand_positions(kinematics, trials: TrialSet, joints: np.ndarray, frame: str) -> np.ndarray:
+    """(trials, T, D) joints -> (trials, T, 3) positions of `frame`."""
+    n, t, d = joints.shape
+    positions, _ = kinematics.fk(np.ascontiguousarray(joints.reshape(n * t, d)), frame, list(trials.joint_names))
+    return positions.reshape(n, t, 3)
+
+
+def _model_order(models) -> list[str]:
+    return sorted(models, key=lambda m: (PAPER_ORDER.index(m) if m in PAPER_ORDER else len(PAPER_ORDER), m))
+
+
+def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_URDF, frame: str = HAND_FRAME,
+            source: str = "commanded", progress: bool = True) -> dict:
+    import hsarnn
+
+    if source not in SOURCES:
+        raise ValueError(f"source: {source!r} is neither of {SOURCES}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    kinematics = hsarnn.Kinematics(str(urdf))
+    results: dict[str, dict[str, dict]] = defaultdict(dict)
+    hands: dict[str, dict[str, np.ndarray]] = defaultdict(dict)  # position -> model -> (trials, T, 3) of `source`
+    for path in tqdm(find_trials(trajectories), desc="analyze", unit="file", disable=not progress):
+        trials = read_trials(path)
+        entry = {"trials": int(trials.commanded.shape[0]), "steps": int(trials.commanded.shape[1]), "rate_hz": trials.rate_hz}
+        if trials.success is not None:
+            entry["success_rate"] = float(trials.success.mean())
+        for name in SOURCES:
+            joints = getattr(trials, name)
+            if joints is None:
+                continue
+            hand = hand_positions(kinematics, trials, joints, frame)
+            entry[name] = yz_spread(hand).to_json()
+            if name == source:
+                hands[trials.position][trials.model] = hand
+        if source not in entry:
+            raise ValueError(f"{path}: has no {source} joints to plot (--source)")
+        results[trials.model][trials.position] = entry
+    models = _model_order(results)
+    positions = sorted({p for m in results.values() for p in m})
+    summary = {
+        "urdf": str(urdf), "frame": frame, "plane": "yz", "source": source,
+        "definition": "spread s(t) = RMS distance of the trials' hand points from their mean in the YZ plane "
+                      "(unbiased variance); spread_mm = mean of s(t) over time, in mm",
+        "models": {m: results[m] for m in models},
+        "table_mm": {m: {p: results[m][p][source]["spread_mm"] for p in positions if p in results[m]} for m in models},
+    }
+    summary["figures"] = [_plot_position(p, hands[p], out) for p in positions]
+    (out / "spread.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (out / "spread.md").write_text(markdown_table(summary["table_mm"], positions))
+    return summary
+
+
+def markdown_table(table_mm: dict[str, dict[str, float]], positions: list[str]) -> str:
+    lines = ["| model | " + " | ".join(positions) + " | mean |", "|---" * (len(positions) + 2) + "|"]
+    for model, row in table_mm.items():
+        cells = [f"{row[p]:.2f}" if p in row else "-" for p in positions]
+        lines.append(f"| {model} | " + " | ".join(cells) + f" | {np.mean(list(row.values())):.2f} |")
+    return "hand spread across trials in the YZ plane, mean over time (mm)\n\n" + "\n".join(lines) + "\n"
+
+
+def _plot_position(position: str, hands: dict[str, np.ndarray], out: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    models = _model_order(hands)
+    yz = {m: hands[m][..., 1:] * 1e3 for m in models}  # mm
+    everything = np.concatenate([a.reshape(-1, 2) for a in yz.values()])
+    low, high = everything.min(axis=0), everything.max(axis=0)
+    pad = 0.05 * (high - low).max() + 1.0
+    fig, axes = plt.subplots(1, len(models), figsize=(3.6 * len(models), 3.8), sharex=True, sharey=True, squeeze=False)
+    for ax, model in zip(axes[0], models):
+        for trial in yz[model]:
+            ax.plot(trial[:, 0], trial[:, 1], ":", lw=0.9, alpha=0.8)
+        ax.plot(*yz[model].mean(axis=0).T, "-", color="k", lw=1.6, label="mean")
+        spread = yz_spread(hands[model]).summary_mm
+        ax.set_title(f"{model}: spread {spread:.1f} mm", fontsize=10)
+        ax.set_xlim(low[0] - pad, high[0] + pad)
+        ax.set_ylim(low[1] - pad, high[1] + pad)
+        ax.set_xlabel("Y (mm)")
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0][0].set_ylabel("Z (mm)")
+    axes[0][0].legend(loc="best", fontsize=8)
+    fig.suptitle(f"hand trajectories at position {position} (dotted: trials, solid: mean)", fontsize=11)
+    fig.tight_layout()
+    path = out / f"hand_yz_{position}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name

@@ -4,6 +4,7 @@ shipped by example-robot-data, 1000 configurations within the limits each."""
 
 from __future__ import annotations
 
+import sysconfig
 import zlib
 from pathlib import Path
 
@@ -23,13 +24,11 @@ SAMPLES = 1000
 
 
 def example_robot_data() -> Path:
-    import example_robot_data  # noqa: F401  (the URDFs are data beside it)
-
-    for base in map(Path, __import__("site").getsitepackages()):
-        robots = base / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-        if robots.is_dir():
-            return robots
-    raise FileNotFoundError("example-robot-data's robots folder is not under site-packages/cmeel.prefix/share")
+    """The PyPI package example-robot-data is data only, installed under site-packages/cmeel.prefix/share."""
+    robots = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+    if not robots.is_dir():
+        raise FileNotFoundError(f"{robots}: example-robot-data is not installed (pip install example-robot-data)")
+    return robots
 
 
 # (name, URDF relative to example-robot-data's robots/ or None for ours, frames: the tool frame,
@@ -111,7 +110,7 @@ def test_project_arm_is_the_panda_of_example_robot_data():
 
 
 @pytest.mark.parametrize("call, message", [
-    (lambda k: k.fk(np.zeros((2, 8)), "gripper_tip"), "no frame (link) named gripper_tip"),
+    (lambda k: k.fk(np.zeros((2, 8)), "gripper_tip"), r"no frame \(link\) named gripper_tip"),
     (lambda k: k.fk(np.zeros((2, 7)), HAND_FRAME), "7 columns|14 joint values, expected a multiple of 8"),
     (lambda k: k.fk(np.zeros((2, 2)), HAND_FRAME, ["joint1", "elbow"]), "no independent movable joint named elbow"),
     (lambda k: k.fk(np.zeros((2, 1)), HAND_FRAME, ["joint1"]), "joint values missing for joint2"),

@@ -109,6 +109,11 @@ def _synth(args: argparse.Namespace) -> None:
 
     save_dataset(synthetic_dataset(args.sequences, args.steps, args.image_size, args.joints, args.seed), args.out)
     print(f"wrote {args.out}")
+    if args.trajectories:
+        from robot.synthetic import write_synthetic_trials
+
+        written = write_synthetic_trials(args.trajectories, seed=args.seed)
+        print(f"wrote {len(written)} trajectory files of known spread under {args.trajectories}")
 
 
 def _analyze(args: argparse.Namespace) -> None:
@@ -173,6 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--image-size", type=int, default=64)
     p.add_argument("--joints", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trajectories", type=Path,
+                   help="also write trial trajectories of known spread for `hsarnn analyze` (a stand-in for the evaluator)")
     p.set_defaults(func=_synth)
     return parser
 

@@ -89,24 +89,25 @@ def _plot_position(position: str, hands: dict[str, np.ndarray], out: Path) -> st
     models = _model_order(hands)
     yz = {m: hands[m][..., 1:] * 1e3 for m in models}  # mm
     everything = np.concatenate([a.reshape(-1, 2) for a in yz.values()])
-    low, high = everything.min(axis=0), everything.max(axis=0)
-    pad = 0.05 * (high - low).max() + 1.0
-    fig, axes = plt.subplots(1, len(models), figsize=(3.6 * len(models), 3.8), sharex=True, sharey=True, squeeze=False)
+    # one square window for every panel, so spreads compare by eye
+    centre = (everything.min(axis=0) + everything.max(axis=0)) / 2
+    half = 0.55 * (everything.max(axis=0) - everything.min(axis=0)).max() + 1.0
+    fig, axes = plt.subplots(1, len(models), figsize=(3.6 * len(models), 4.0), sharex=True, sharey=True, squeeze=False,
+                             layout="constrained")
     for ax, model in zip(axes[0], models):
         for trial in yz[model]:
             ax.plot(trial[:, 0], trial[:, 1], ":", lw=0.9, alpha=0.8)
         ax.plot(*yz[model].mean(axis=0).T, "-", color="k", lw=1.6, label="mean")
         spread = yz_spread(hands[model]).summary_mm
         ax.set_title(f"{model}: spread {spread:.1f} mm", fontsize=10)
-        ax.set_xlim(low[0] - pad, high[0] + pad)
-        ax.set_ylim(low[1] - pad, high[1] + pad)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_xlabel("Y (mm)")
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_box_aspect(1)  # square panel over a square window: equal scales
     axes[0][0].set_ylabel("Z (mm)")
     axes[0][0].legend(loc="best", fontsize=8)
-    fig.suptitle(f"hand trajectories at position {position} (dotted: trials, solid: mean)", fontsize=11)
-    fig.tight_layout()
+    fig.suptitle(f"hand trajectories at position {position} (dotted: trials, solid: mean)", fontsize=11, y=1.04)
     path = out / f"hand_yz_{position}.png"
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path.name

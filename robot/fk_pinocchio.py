@@ -36,9 +36,10 @@ class PinocchioFK:
         return self.table.names
 
     def frame_id(self, frame: str) -> int:
-        if not self.model.existFrame(frame):
+        # frames are links (BODY frames): a URDF may give a joint the same name as a link
+        if not self.model.existFrame(frame, pin.FrameType.BODY):
             raise UrdfError(f"{self.table.path}: no frame named {frame}")
-        return self.model.getFrameId(frame)
+        return self.model.getFrameId(frame, pin.FrameType.BODY)
 
     def configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's configuration vector for one row of independent joint values."""

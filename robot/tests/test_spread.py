@@ -11,6 +11,7 @@ import pytest
 from robot.analyze import analyze
 from robot.fk_pinocchio import PinocchioFK
 from robot.spread import propagated_spread, yz_spread
+from robot.synthetic import nominal_path, noisy_trials
 from robot.trajectories import TrajectoryError, TrialSet, read_trials, write_trials
 from robot.urdf import ARM_URDF, HAND_FRAME
 
@@ -27,20 +28,6 @@ def test_spread_of_two_points_by_hand():
     np.testing.assert_allclose(spread.per_step_m, np.sqrt(2) * d)
     np.testing.assert_allclose(spread.std_z_m, 0.0)
     assert spread.summary_mm == pytest.approx(np.sqrt(2) * 4.0)
-
-
-def nominal_path(steps: int) -> np.ndarray:
-    """A smooth reach between two arm poses, gripper closing on the way (T, 8)."""
-    start = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8, 0.04])
-    end = np.array([0.6, 0.3, -0.2, -1.6, 0.3, 2.4, 0.5, 0.0])
-    s = 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, steps))[:, None]
-    return start + s * (end - start)
-
-
-def noisy_trials(path: np.ndarray, arm_std: float, trials: int, rng: np.random.Generator) -> np.ndarray:
-    noise = rng.normal(0.0, arm_std, size=(trials, *path.shape))
-    noise[..., 7] = 0.0  # gripper opening does not move the hand frame
-    return path + noise
 
 
 def test_measured_spread_matches_propagated_joint_noise():

@@ -129,3 +129,12 @@ def test_rust_refuses_malformed_urdf_naming_the_file(tmp_path):
         hsarnn.Kinematics(str(bad))
     with pytest.raises(ValueError, match="missing.urdf: cannot read file"):
         hsarnn.Kinematics(str(tmp_path / "missing.urdf"))
+
+
+def test_pytorch_kinematics_gradient_is_pinocchio_jacobian():
+    fk, reference = TorchFK(ARM_URDF), PinocchioFK(ARM_URDF)
+    q = reference.table.sample(5, np.random.default_rng(8))
+    for row in q:
+        jacobian = torch.autograd.functional.jacobian(
+            lambda x: fk.forward_torch(x[None], HAND_FRAME)[0, :3, 3], torch.as_tensor(row))
+        assert_close(jacobian.numpy(), reference.position_jacobian(row, HAND_FRAME), 1e-6, "d tcp / d q")

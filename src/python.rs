@@ -490,8 +490,10 @@ mod hsarnn {
             };
             let poses = py.detach(|| self.tree.forward(frame, &ordered)).map_err(err)?;
             let positions = poses.iter().flat_map(|p| p.translation.vector.iter().copied()).collect();
-            // nalgebra stores column-major; numpy wants rows.
-            let rotations = poses.iter().flat_map(|p| p.rotation.matrix().transpose().iter().copied().collect::<Vec<_>>()).collect();
+            let rotations = poses
+                .iter()
+                .flat_map(|p| (0..3).flat_map(move |r| (0..3).map(move |c| p.rotation.matrix()[(r, c)])))
+                .collect();
             Ok((output(py, positions, &[rows, 3]).into_any(), output(py, rotations, &[rows, 3, 3]).into_any()))
         }
     }

@@ -12,11 +12,12 @@ impl KinematicTree {
     /// Pose of `frame` for each row of `q` (rows of `joint_names().len()` values).
     pub fn forward(&self, frame: &str, q: &[f64]) -> Result<Vec<Pose>, KinematicsError> {
         let n = self.independent.len();
-        if n == 0 && !q.is_empty() || n > 0 && q.len() % n != 0 {
-            return Err(KinematicsError::JointCount { urdf: self.source.clone(), expected: n, found: q.len() });
-        }
+        let rows = match q.len().checked_div(n) {
+            None if q.is_empty() => 1, // no movable joints: the one fixed pose
+            Some(rows) if rows * n == q.len() => rows,
+            _ => return Err(KinematicsError::JointCount { urdf: self.source.clone(), expected: n, found: q.len() }),
+        };
         let path = self.path_to(self.link(frame)?)?;
-        let rows = if n == 0 { 1 } else { q.len() / n };
         Ok((0..rows).map(|r| self.pose_along(&path, &q[r * n..(r + 1) * n])).collect())
     }
 

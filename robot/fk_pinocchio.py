@@ -44,7 +44,7 @@ class PinocchioFK:
     def configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's configuration vector for one row of independent joint values."""
         out = pin.neutral(self.model)
-        for name, value in self.table.full(q).items():
+        for name, value in self.table.full(np.asarray(q, dtype=np.float64)).items():
             idx, nq, _ = self._slots[name]
             if nq == 2:  # continuous: (cos, sin)
                 out[idx], out[idx + 1] = np.cos(value), np.sin(value)
@@ -54,7 +54,7 @@ class PinocchioFK:
 
     def forward(self, q: np.ndarray, frame: str, joint_names=None) -> tuple[np.ndarray, np.ndarray]:
         """Positions (T, 3) and rotations (T, 3, 3) of `frame` for q (T, n) in the order of `joint_names`."""
-        q = _ordered(self.table, q, joint_names)
+        q = self.table.ordered(q, joint_names)
         fid = self.frame_id(frame)
         positions, rotations = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
         for t, row in enumerate(q):
@@ -76,13 +76,3 @@ class PinocchioFK:
                 out[:, self.table.names.index(j.mimic.leader)] += j.mimic.multiplier * full[:, idx_v]
         return out
 
-
-def _ordered(table: JointTable, q, joint_names) -> np.ndarray:
-    q = np.atleast_2d(np.asarray(q, dtype=np.float64))
-    if joint_names is None:
-        if q.shape[1] != len(table.names):
-            raise UrdfError(f"{table.path}: {q.shape[1]} joint values for {len(table.names)} independent joints")
-        return q
-    if len(joint_names) != q.shape[1]:
-        raise UrdfError(f"{table.path}: {len(joint_names)} joint names for {q.shape[1]} columns")
-    return q[:, table.columns(joint_names)]

@@ -33,12 +33,7 @@ class TorchFK:
 
     def chain_values(self, q: torch.Tensor) -> torch.Tensor:
         """(T, n) independent values -> (T, chain joints) in the chain's order, mimics set from their leaders."""
-        if q.shape[-1] != len(self.table.names):
-            raise UrdfError(f"{self.table.path}: {q.shape[-1]} joint values for {len(self.table.names)} independent joints")
-        values = {n: q[..., i] for i, n in enumerate(self.table.names)}
-        for j in self.table.joints:
-            if j.mimic is not None:
-                values[j.name] = j.mimic.multiplier * values[j.mimic.leader] + j.mimic.offset
+        values = self.table.full(q)
         return torch.stack([values[n] for n in self._chain_joints], dim=-1)
 
     def forward_torch(self, q: torch.Tensor, frame: str) -> torch.Tensor:
@@ -51,11 +46,7 @@ class TorchFK:
 
     def forward(self, q: np.ndarray, frame: str, joint_names=None) -> tuple[np.ndarray, np.ndarray]:
         """Positions (T, 3) and rotations (T, 3, 3), like PinocchioFK.forward."""
-        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
-        if joint_names is not None:
-            if len(joint_names) != q.shape[1]:
-                raise UrdfError(f"{self.table.path}: {len(joint_names)} joint names for {q.shape[1]} columns")
-            q = q[:, self.table.columns(joint_names)]
+        q = self.table.ordered(q, joint_names)
         with torch.no_grad():
             m = self.forward_torch(torch.as_tensor(q, dtype=self.dtype), frame)
         m = m.to(torch.float64).numpy()

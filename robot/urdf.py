@@ -66,9 +66,11 @@ class JointTable:
             raise UrdfError(f"{self.path}: joint values missing for {', '.join(missing)}")
         return np.array([joint_names.index(n) for n in self.names])
 
-    def full(self, q: np.ndarray) -> dict[str, np.ndarray]:
-        """Values (..., ) of every movable joint from independent values q (..., len(names)), mimics included."""
-        q = np.asarray(q)
+    def full(self, q):
+        """Values (...) of every movable joint from independent values q (..., len(names)), mimics included.
+
+        Works on numpy arrays and torch tensors alike (it only indexes and scales).
+        """
         if q.shape[-1] != len(self.names):
             raise UrdfError(f"{self.path}: {q.shape[-1]} joint values for {len(self.names)} independent joints")
         values = {n: q[..., i] for i, n in enumerate(self.names)}
@@ -76,6 +78,17 @@ class JointTable:
             if j.mimic is not None:
                 values[j.name] = j.mimic.multiplier * values[j.mimic.leader] + j.mimic.offset
         return values
+
+    def ordered(self, q, joint_names=None) -> np.ndarray:
+        """q (T, len(joint_names)) float64 with its columns put in the order of `names`."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        if joint_names is None:
+            if q.shape[1] != len(self.names):
+                raise UrdfError(f"{self.path}: {q.shape[1]} joint values for {len(self.names)} independent joints")
+            return q
+        if len(joint_names) != q.shape[1]:
+            raise UrdfError(f"{self.path}: {len(joint_names)} joint names for {q.shape[1]} columns")
+        return q[:, self.columns(joint_names)]
 
     def sample(self, count: int, rng: np.random.Generator) -> np.ndarray:
         """Uniform configurations within the limits (continuous joints over [-pi, pi])."""

@@ -10,9 +10,14 @@ DEMO    := demo_out
 
 RT      := target/release/hsarnn-rt
 
-.PHONY: setup demo test clean
+.PHONY: setup system demo test clean
 
-setup: $(VENV)/.built $(RT)
+setup: system $(VENV)/.built $(RT)
+
+# Mesa's EGL renders the MuJoCo camera offscreen on the CPU; installed only where it is missing.
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2
+system:
+	@dpkg -s $(APT_PACKAGES) >/dev/null 2>&1 || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PACKAGES); }
 
 $(RT): $(RUST_SOURCES)
 	cargo build --release --bin hsarnn-rt

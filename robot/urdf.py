@@ -39,6 +39,8 @@ class Joint:
     lower: float
     upper: float
     mimic: Mimic | None
+    effort: float = math.inf  # torque (N m) or force (N) limit
+    velocity: float = math.inf  # speed limit (rad/s or m/s)
 
 
 @dataclass(frozen=True)
@@ -120,7 +122,9 @@ def read_joints(path: str | Path) -> JointTable:
         mimic = None
         if mimic_el is not None:
             mimic = Mimic(mimic_el.get("joint"), float(mimic_el.get("multiplier", 1.0)), float(mimic_el.get("offset", 0.0)))
-        joints.append(Joint(name, kind, lower, upper, mimic))
+        effort = float(limit.get("effort", math.inf)) if limit is not None else math.inf
+        velocity = float(limit.get("velocity", math.inf)) if limit is not None else math.inf
+        joints.append(Joint(name, kind, lower, upper, mimic, effort, velocity))
     names = {j.name for j in joints}
     for j in joints:
         if j.mimic is not None and (j.mimic.leader not in names or j.mimic.leader == j.name):

@@ -30,9 +30,9 @@
 -->
 <robot name="hsarnn_arm">
   <link name="base">
-    <inertial><origin xyz="0 0 0.1"/><mass value="3.0"/><inertia ixx="0.013" iyy="0.013" izz="0.0054" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.06" length="0.2"/></geometry></visual>
-    <collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.06" length="0.2"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.09"/><mass value="3.0"/><inertia ixx="0.013" iyy="0.013" izz="0.0054" ixy="0" ixz="0" iyz="0"/></inertial>
+    <visual><origin xyz="0 0 0.09"/><geometry><cylinder radius="0.06" length="0.18"/></geometry></visual>
+    <collision><origin xyz="0 0 0.09"/><geometry><cylinder radius="0.06" length="0.18"/></geometry></collision>
   </link>
 
   <joint name="joint1" type="revolute">

@@ -46,9 +46,14 @@ class Cup:
         return math.atan((self.mouth_radius - self.top_radius) / self.height)
 
     @property
+    def panel_half_width(self) -> float:
+        # panels overlap at their edges when seen from the axis, so the wall has no gaps
+        return 0.55 * math.pi * self.radius_at(self.height / 2) / self.panels
+
+    @property
     def nest_step(self) -> float:
-        """Height by which a nested cup sits above the one below: its inner wall meets the lower cup's outer wall."""
-        return 2.2 * self.wall / math.tan(self.taper)
+        """Height by which a nested cup sits above the one below: its wall rests on the lower cup's top rim."""
+        return self.wall / math.tan(self.taper) + 0.0005
 
     def radius_at(self, z: float) -> float:
         """Outer radius at height z above the cup's mouth."""
@@ -84,9 +89,11 @@ def _cup_body(spec: mujoco.MjSpec, name: str, cup: Cup, rgba) -> None:
     top = body.add_geom(name=f"{name}_top", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                         size=[cup.top_radius, cup.wall, 0], pos=[0, 0, cup.height - cup.wall], rgba=rgba)
     top.mass = cup.mass * 0.2
+    top.contype, top.conaffinity = TOP, WALL | TOP
+    top.friction = [CUP_FRICTION, 0.005, 0.0001]
     mid = cup.radius_at(cup.height / 2) - cup.wall / 2
     slant = cup.height / math.cos(cup.taper)
-    width = 2 * math.pi * mid / cup.panels * 0.55  # panels overlap at their edges when seen from the centre
+    width = cup.panel_half_width
     for k in range(cup.panels):
         angle = 2 * math.pi * k / cup.panels
         # panel k: a thin box, its normal radial, tilted in at the top by the taper
@@ -96,6 +103,8 @@ def _cup_body(spec: mujoco.MjSpec, name: str, cup: Cup, rgba) -> None:
                              size=[cup.wall / 2, width, slant / 2],
                              pos=[mid * math.cos(angle), mid * math.sin(angle), cup.height / 2], quat=quat, rgba=rgba)
         geom.mass = panel_mass
+        geom.contype, geom.conaffinity = WALL, TOP
+        geom.friction = [CUP_FRICTION, 0.005, 0.0001]
 
 
 SCENE_XML = """
@@ -118,6 +127,11 @@ SCENE_XML = """
 </mujoco>
 """
 
+CUP_FRICTION = 0.35  # smooth plastic
+# Collision groups: walls of two cups never touch (nested walls would jam in soft contacts); a wall meets
+# another cup's top (nesting, the pyramid's top cup on the two below), and everything meets the table and arm.
+SOLID, WALL, TOP = 1, 2, 4
+
 CUP_COLOURS = [(0.85, 0.15, 0.1, 1), (0.1, 0.35, 0.85, 1), (0.1, 0.7, 0.2, 1)]
 
 
@@ -129,6 +143,8 @@ def build_model(layout: Layout = Layout()) -> mujoco.MjModel:
     for joint in arm.joints:
         joint.armature = ARMATURE.get(joint.name, 0.0)
     spec.attach(arm, frame=spec.worldbody.add_frame(pos=[0, 0, 0]), prefix="")
+    for geom in spec.geoms:
+        geom.contype, geom.conaffinity = SOLID, SOLID | WALL | TOP
     for i, colour in enumerate(CUP_COLOURS):
         _cup_body(spec, f"cup{i}", layout.cup, colour)
     # the second finger mirrors the first, as the URDF's mimic tag says

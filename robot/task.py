@@ -1,0 +1,145 @@
+"""The Sport Stacking task: the scene, the servos, the grasp rule and the
+success rule behind one small interface (reset, observe, command, advance).
+
+Grasping uses an attachment rule, not friction alone: when the gripper has
+closed to within 3 mm of a cup's wall with the hand frame inside that cup's
+top band and on its axis (within 12 mm), the cup is welded to the hand; it is
+let go when the fingers open 6 mm beyond the wall. Why: a two-finger grip on
+a light tapered cup held by soft contacts slips in MuJoCo unless the contact
+model is tuned far from its defaults, and the task is about where the arm
+goes, not about friction. The rule cannot grasp a cup the fingers are not
+around, so a model that misses still fails.
+
+Success (judged from the cup poses, once the gripper has let go): two cups
+stand on the table (mouth below 5 mm, tilt below 10 degrees) with their centres
+6.5 to 11 cm apart, and the third stands upright on them (mouth at least 8 cm
+up, its centre within 2.5 cm of the middle of the two).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scene import CAMERA, CUP_COLOURS, Layout, build_model, cup_qpos, mujoco, reset
+from .servo import Servo, ServoConfig
+
+GRASP_MARGIN = 0.003
+RELEASE_MARGIN = 0.006
+AXIS_TOLERANCE = 0.012
+
+
+@dataclass
+class Outcome:
+    success: bool
+    reason: str
+
+
+class StackingTask:
+    def __init__(self, layout: Layout = Layout(), servo: ServoConfig = ServoConfig(), image_size: int = 64):
+        self.layout = layout
+        self.model = build_model(layout)
+        self.data = mujoco.MjData(self.model)
+        self.servo_config = servo
+        self.servo = Servo(self.model, self.data, servo)
+        self.renderer = mujoco.Renderer(self.model, image_size, image_size)
+        self.cups = len(CUP_COLOURS)
+        self.welds = [self.model.equality(f"grasp{i}").id for i in range(self.cups)]
+        self.hand = self.model.body("hand").id
+        self.tcp = self.model.body("tcp").id
+        self.finger = self.model.joint("finger_joint1").qposadr[0]
+        self.held: int | None = None
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def reset(self, position: str, arm_q: np.ndarray, jitter: float = 0.0, rng: np.random.Generator | None = None) -> None:
+        reset(self.model, self.data, position, arm_q, self.layout, jitter, rng)
+        self.data.eq_active[self.welds] = 0
+        self.held = None
+        self.servo.reset()
+        self.advance(0.3)  # let the stack settle with the arm held still
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def cup_pose(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Mouth centre (3,) and axis (3,) of cup i."""
+        body = self.data.body(f"cup{i}")
+        return body.xpos.copy(), body.xmat.reshape(3, 3)[:, 2].copy()
+
+    def observe(self, noise: float = 0.0, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Camera image (64, 64, 3) uint8 and measured joints (8,)."""
+        self.renderer.update_scene(self.data, camera=CAMERA)
+        image = self.renderer.render()
+        if noise:
+            image = np.clip(image + (rng or np.random.default_rng()).normal(0, noise * 255, image.shape), 0, 255).astype(np.uint8)
+        return image.copy(), self.servo.measured()
+
+    def command(self, joints: np.ndarray) -> None:
+        self.servo.command(joints)
+
+    def advance(self, seconds: float) -> None:
+        for _ in range(int(round(seconds / self.model.opt.timestep))):
+            self.servo.physics_step()
+            self._grasp_rule()
+
+    def _grasp_rule(self) -> None:
+        opening = self.data.qpos[self.finger]
+        tcp = self.data.xpos[self.tcp]
+        if self.held is not None:
+            mouth, axis = self.cup_pose(self.held)
+            if opening > self._wall_radius(mouth, axis, tcp) + RELEASE_MARGIN:
+                self.data.eq_active[self.welds[self.held]] = 0
+                self.held = None
+            return
+        for i in range(self.cups):
+            mouth, axis = self.cup_pose(i)
+            height = float(np.dot(tcp - mouth, axis))
+            off_axis = np.linalg.norm((tcp - mouth) - height * axis)
+            in_band = self.layout.cup.height - 0.035 < height < self.layout.cup.height
+            if in_band and off_axis < AXIS_TOLERANCE and opening < self._wall_radius(mouth, axis, tcp) + GRASP_MARGIN:
+                self._attach(i)
+                return
+
+    def _wall_radius(self, mouth: np.ndarray, axis: np.ndarray, tcp: np.ndarray) -> float:
+        height = float(np.clip(np.dot(tcp - mouth, axis), 0.0, self.layout.cup.height))
+        return self.layout.cup.radius_at(height)
+
+    def _attach(self, i: int) -> None:
+        """Weld cup i to the hand where it is now (relative pose of the cup in the hand's frame)."""
+        hand_pos, hand_quat = self.data.xpos[self.hand], self.data.xquat[self.hand]
+        cup = self.data.body(f"cup{i}")
+        inverse = np.zeros(4)
+        mujoco.mju_negQuat(inverse, hand_quat)
+        rel_pos, rel_quat = np.zeros(3), np.zeros(4)
+        mujoco.mju_rotVecQuat(rel_pos, cup.xpos - hand_pos, inverse)
+        mujoco.mju_mulQuat(rel_quat, inverse, cup.xquat)
+        eq = self.welds[i]
+        self.model.eq_data[eq, 0:3] = 0.0  # anchor at the cup's origin
+        self.model.eq_data[eq, 3:6] = rel_pos
+        self.model.eq_data[eq, 6:10] = rel_quat
+        self.model.eq_data[eq, 10] = 1.0  # torque scale
+        self.data.eq_active[eq] = 1
+        self.held = i
+
+    def outcome(self) -> Outcome:
+        if self.held is not None:
+            return Outcome(False, f"cup{self.held} is still in the gripper")
+        poses = [self.cup_pose(i) for i in range(self.cups)]
+        upright = [axis[2] > np.cos(np.radians(10)) for _, axis in poses]
+        on_table = [i for i, (mouth, _) in enumerate(poses) if mouth[2] < 0.005 and upright[i]]
+        if len(on_table) != 2:
+            return Outcome(False, f"{len(on_table)} cups stand on the table, not 2")
+        (a, _), (b, _) = poses[on_table[0]], poses[on_table[1]]
+        gap = np.linalg.norm(a[:2] - b[:2])
+        if not 0.065 <= gap <= 0.11:
+            return Outcome(False, f"the bottom cups are {gap * 100:.1f} cm apart")
+        (top_index,) = set(range(self.cups)) - set(on_table)
+        top, _ = poses[top_index]
+        middle = (a + b) / 2
+        if not upright[top_index] or top[2] < 0.08 or np.linalg.norm(top[:2] - middle[:2]) > 0.025:
+            return Outcome(False, f"cup{top_index} is not on top of the two (mouth at {np.round(top, 3)})")
+        return Outcome(True, "stacked")

@@ -124,6 +124,20 @@ def _analyze(args: argparse.Namespace) -> None:
     print(f"wrote {args.out / 'spread.json'} and {', '.join(summary['figures'])}")
 
 
+def _collect(args: argparse.Namespace) -> None:
+    from reference.data import save_dataset
+    from robot.collect import CollectConfig, collect, to_dataset, write_gif
+    from robot.teacher import TeacherConfig
+
+    positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
+    config = CollectConfig(positions, args.per_position, args.seed, args.jitter, args.image_noise)
+    teacher = TeacherConfig(steps=args.steps)
+    demos, seeds = collect(config, teacher)
+    save_dataset(to_dataset(demos, seeds, config, teacher), args.out)
+    gif = write_gif(demos[0], args.out / "demonstration.gif")
+    print(f"wrote {len(demos)} demonstrations ({', '.join(d.position for d in demos)}) to {args.out}, and {gif}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hsarnn", description="Deep predictive learning models for fast robot motion.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -170,6 +184,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", default=HAND_FRAME, help="hand frame (a link of the URDF)")
     p.add_argument("--source", default="commanded", choices=("commanded", "measured"), help="joints drawn in the figures")
     p.set_defaults(func=_analyze)
+
+    p = sub.add_parser("collect", help="scripted demonstrations of the stacking task in MuJoCo, as an EIPL-layout dataset")
+    p.add_argument("--out", required=True, type=Path, help="dataset directory (also demonstration.gif)")
+    p.add_argument("--positions", default="A,C,E", help="start positions, from A..E (default: the taught A,C,E)")
+    p.add_argument("--per-position", type=int, default=1, help="demonstrations per position")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jitter", type=float, default=0.0, help="seeded cup placement variation (m), e.g. 0.003")
+    p.add_argument("--image-noise", type=float, default=0.0, help="seeded Gaussian image noise (share of 255)")
+    p.add_argument("--steps", type=int, default=400, help="steps per demonstration at 10 Hz")
+    p.set_defaults(func=_collect)
 
     p = sub.add_parser("synth", help="write a synthetic EIPL-layout dataset (a stand-in until the simulator exists)")
     p.add_argument("--out", required=True, type=Path)

@@ -48,7 +48,7 @@ class Cup:
     @property
     def panel_half_width(self) -> float:
         # panels overlap at their edges when seen from the axis, so the wall has no gaps
-        return 0.55 * math.pi * self.radius_at(self.height / 2) / self.panels
+        return 1.1 * math.pi * self.radius_at(self.height / 2) / self.panels
 
     @property
     def nest_step(self) -> float:

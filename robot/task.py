@@ -86,6 +86,15 @@ class StackingTask:
             self.servo.physics_step()
             self._grasp_rule()
 
+    def play(self, commands: np.ndarray, period: float) -> np.ndarray:
+        """Sends the commands open loop, one every `period` seconds; the measured joints just before each."""
+        measured = np.empty_like(commands)
+        for k, command in enumerate(commands):
+            measured[k] = self.servo.measured()
+            self.command(command)
+            self.advance(period)
+        return measured
+
     def _grasp_rule(self) -> None:
         opening = self.data.qpos[self.finger]
         tcp = self.data.xpos[self.tcp]

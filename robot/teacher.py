@@ -17,7 +17,8 @@ import numpy as np
 from .ik import ArmIK
 from .task import Outcome, StackingTask
 
-HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8, 0.04])
+# hand pointing down 35 cm above (0.35, 0) (IK, rounded; robot/tests checks it), gripper open
+HOME = np.array([-0.0021, -0.6433, 0.0019, -2.6177, 0.0012, 1.9744, -0.7865, 0.04])
 OPEN = 0.04
 
 
@@ -91,7 +92,7 @@ class Teacher:
         cfg = self.config
         shift = min((task.cup_pose(i)[0] for i in range(task.cups)), key=lambda p: p[2]) - task.layout.start(position)
         goals = [g + [shift[0], shift[1], 0.0] for g in task.layout.pyramid(position)]
-        home_steps = int(2.5 * cfg.rate_hz)
+        home_steps = int(4.0 * cfg.rate_hz)
         per_cup = (cfg.steps - home_steps) // task.cups
         images, joints, commands = [], [], []
         last = task.servo.measured()

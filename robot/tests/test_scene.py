@@ -9,8 +9,7 @@ import pytest
 from robot.scene import CAMERA, build_model, cup_qpos, mujoco, reset
 from robot.servo import Servo
 from robot.synthetic import nominal_path
-
-HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8, 0.04])
+from robot.teacher import HOME
 
 
 @pytest.fixture(scope="module")

@@ -138,6 +138,17 @@ def _collect(args: argparse.Namespace) -> None:
     print(f"wrote {len(demos)} demonstrations ({', '.join(d.position for d in demos)}) to {args.out}, and {gif}")
 
 
+def _eval(args: argparse.Namespace) -> None:
+    from robot.evaluate import EvalConfig, evaluate
+
+    positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
+    config = EvalConfig(speed=args.speed, positions=positions, trials=args.trials, steps=args.steps, seed=args.seed)
+    result = evaluate(args.model, args.backend, args.out, config)
+    print((args.out / "table.md").read_text(), end="")
+    print(f"step latency ({args.backend}): p50 {result['latency_ms']['p50']:.3f} ms, p99 {result['latency_ms']['p99']:.3f} ms; "
+          f"trajectories for `hsarnn analyze` in {args.out / 'trajectories'}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hsarnn", description="Deep predictive learning models for fast robot motion.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -194,6 +205,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--image-noise", type=float, default=0.0, help="seeded Gaussian image noise (share of 255)")
     p.add_argument("--steps", type=int, default=400, help="steps per demonstration at 10 Hz")
     p.set_defaults(func=_collect)
+
+    p = sub.add_parser("eval", help="closed-loop evaluation in the simulator at k-times speed (the paper's Table 1)")
+    p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
+    p.add_argument("--backend", default="rust", choices=("rust", "torch"))
+    p.add_argument("--speed", type=float, default=3.0, help="model steps come this many times faster than the teaching rate")
+    p.add_argument("--positions", default="A,B,C,D,E")
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--steps", type=int, default=400, help="model steps per trial")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, type=Path, help="directory: <model>.json, table.md, trajectories/, <model>_C.gif")
+    p.set_defaults(func=_eval)
 
     p = sub.add_parser("synth", help="write a synthetic EIPL-layout dataset (a stand-in until the simulator exists)")
     p.add_argument("--out", required=True, type=Path)

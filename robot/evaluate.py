@@ -1,0 +1,205 @@
+"""`hsarnn eval`: a trained model in closed loop with the simulator at k-times
+speed, over start positions and seeded trials; the paper's Table 1 for it.
+
+Each trial starts from the position with its cups moved by up to 3 mm and
+Gaussian image noise; every 0.1/k s of simulated time the model sees the
+camera image and the measured joints and returns the next joint command. A
+trial lasts as many model steps as a demonstration (400): at 3x the learned
+motion is played three times faster.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .scene import POSITIONS, TAUGHT
+from .task import StackingTask
+from .teacher import HOME
+from .trajectories import TrialSet, write_trials
+
+BACKENDS = ("rust", "torch")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    speed: float = 3.0
+    positions: tuple[str, ...] = tuple(POSITIONS)
+    trials: int = 10
+    steps: int = 400
+    rate_hz: float = 10.0  # the demonstrations' rate; the model runs at rate_hz * speed
+    jitter: float = 0.003
+    image_noise: float = 0.01
+    settle_seconds: float = 1.0
+    seed: int = 0
+
+
+class TorchPolicy:
+    def __init__(self, path: str | Path):
+        import torch
+
+        from reference.artifact import load_artifact
+
+        self.torch = torch
+        artifact = load_artifact(path)
+        self.model, self.bounds = artifact.model.eval(), np.asarray(artifact.joint_bounds, dtype=np.float64)
+        self.name = self.model.config.name
+        self.state = None
+
+    def reset(self) -> None:
+        self.state = None
+
+    def act(self, image: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from reference.data import denormalize_joints, normalize_joints
+
+        torch = self.torch
+        with torch.no_grad():
+            frame = torch.from_numpy(image).permute(2, 0, 1)[None].float().div_(255.0)
+            normalized = torch.from_numpy(normalize_joints(joints, self.bounds)).float()[None]
+            out = self.model.step(frame, normalized, self.state, with_image=False)
+        self.state = out.state
+        return denormalize_joints(out.joints[0].double().numpy(), self.bounds), out.enc_points[0].numpy()
+
+
+class RustPolicy:
+    def __init__(self, path: str | Path):
+        import hsarnn
+
+        self.model = hsarnn.Model(str(path))
+        self.name = self.model.name
+
+    def reset(self) -> None:
+        self.model.reset()
+
+    def act(self, image: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = self.model.step(np.ascontiguousarray(image), joints.astype(np.float32), mode="control")
+        return out["joints"].astype(np.float64), out["enc_points"]
+
+
+def policy(path: str | Path, backend: str):
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: {backend!r} is neither of {BACKENDS}")
+    return RustPolicy(path) if backend == "rust" else TorchPolicy(path)
+
+
+@dataclass
+class Trial:
+    success: bool
+    reason: str
+    commanded: np.ndarray
+    measured: np.ndarray
+    points: np.ndarray  # (steps, 2k) attention points of each input image
+    frames: list[np.ndarray] = field(default_factory=list)
+    latencies: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+
+def run_trial(task: StackingTask, agent, position: str, trial: int, config: EvalConfig, keep_frames: bool = False) -> Trial:
+    rng = np.random.default_rng([config.seed, ord(position), trial])
+    task.reset(position, HOME, config.jitter, rng)
+    agent.reset()
+    period = 1.0 / (config.rate_hz * config.speed)
+    commanded, measured, points, latencies, frames = [], [], [], [], []
+    for _ in range(config.steps):
+        image, joints = task.observe(config.image_noise, rng)
+        tic = time.perf_counter()
+        command, attention = agent.act(image, joints)
+        latencies.append(time.perf_counter() - tic)
+        task.command(command)
+        task.advance(period)
+        commanded.append(command)
+        measured.append(joints)
+        points.append(attention)
+        if keep_frames:
+            frames.append(image)
+    task.advance(config.settle_seconds)
+    outcome = task.outcome()
+    return Trial(outcome.success, outcome.reason, np.array(commanded), np.array(measured), np.array(points),
+                 frames, np.array(latencies))
+
+
+def evaluate(model_path: str | Path, backend: str, out: str | Path, config: EvalConfig = EvalConfig(),
+             progress: bool = True) -> dict:
+    from .scene import arm_joint_names
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    agent = policy(model_path, backend)
+    task = StackingTask()
+    results = {"model": agent.name, "artifact": str(model_path), "backend": backend, "speed": config.speed,
+               "trials": config.trials, "steps": config.steps, "model_rate_hz": config.rate_hz * config.speed,
+               "positions": {}}
+    latencies = []
+    jobs = [(p, k) for p in config.positions for k in range(config.trials)]
+    bar = tqdm(total=len(jobs), desc=f"eval {agent.name} {config.speed:g}x", unit="trial", disable=not progress)
+    try:
+        for position in config.positions:
+            trials = []
+            for k in range(config.trials):
+                trials.append(run_trial(task, agent, position, k, config, keep_frames=(position == "C" and k == 0)))
+                bar.update()
+            latencies.append(np.concatenate([t.latencies for t in trials]))
+            successes = [t.success for t in trials]
+            results["positions"][position] = {"taught": position in TAUGHT, "success_rate": float(np.mean(successes)),
+                                              "successes": successes, "reasons": [t.reason for t in trials]}
+            write_trials(out / "trajectories", TrialSet(agent.name, position, np.stack([t.commanded for t in trials]),
+                                                        np.stack([t.measured for t in trials]), arm_joint_names(),
+                                                        np.array(successes), config.rate_hz * config.speed))
+            if position == "C":
+                write_attention_gif(trials[0], out / f"{agent.name}_C.gif")
+    finally:
+        bar.close()
+        task.close()
+    all_latency = np.concatenate(latencies) * 1e3
+    results["average_success_rate"] = float(np.mean([p["success_rate"] for p in results["positions"].values()]))
+    results["latency_ms"] = {"p50": float(np.percentile(all_latency, 50)), "p99": float(np.percentile(all_latency, 99))}
+    (out / f"{agent.name}.json").write_text(json.dumps(results, indent=1) + "\n")
+    (out / "table.md").write_text(success_table(collect_results(out)))
+    return results
+
+
+def collect_results(out: Path) -> list[dict]:
+    """Every model evaluated into `out` (one JSON each), in the paper's row order."""
+    from .analyze import _model_order
+
+    found = {}
+    for path in sorted(out.glob("*.json")):
+        result = json.loads(path.read_text())
+        found[result["model"]] = result
+    return [found[m] for m in _model_order(found)]
+
+
+def success_table(rows: list[dict]) -> str:
+    """The paper's Table 1: success rate (%) per start position and on average; taught positions marked."""
+    positions = [p for p in POSITIONS if any(p in r["positions"] for r in rows)]
+    head = [f"{p}*" if p in TAUGHT else p for p in positions]
+    lines = ["| model | " + " | ".join(head) + " | average |", "|---" * (len(positions) + 2) + "|"]
+    for r in rows:
+        cells = [f"{100 * r['positions'][p]['success_rate']:.0f}" if p in r["positions"] else "-" for p in positions]
+        lines.append(f"| {r['model']} | " + " | ".join(cells) + f" | {100 * r['average_success_rate']:.0f} |")
+    speed = {r["speed"] for r in rows}
+    return (f"Success rate (%) at {', '.join(f'{s:g}x' for s in sorted(speed))} speed, "
+            f"{rows[0]['trials'] if rows else 0} trials per position; * taught\n\n" + "\n".join(lines) + "\n")
+
+
+def write_attention_gif(trial: Trial, path: Path, every: int = 4, scale: int = 3) -> Path:
+    """The camera image of one trial with the model's attention points drawn (crosses), every few steps."""
+    from PIL import Image, ImageDraw
+
+    frames = []
+    for t in range(0, len(trial.frames), every):
+        frame = Image.fromarray(trial.frames[t]).resize((64 * scale, 64 * scale), Image.NEAREST)
+        draw = ImageDraw.Draw(frame)
+        # points are [x, y] in [0, 1] over the 58x58 map of the valid 3x3 convolutions: 3 pixels in from each side
+        for x, y in trial.points[t].reshape(-1, 2):
+            cx, cy = (3 + x * 57) * scale, (3 + y * 57) * scale
+            draw.line([(cx - 4, cy), (cx + 4, cy)], fill=(255, 255, 0), width=2)
+            draw.line([(cx, cy - 4), (cx, cy + 4)], fill=(255, 255, 0), width=2)
+        draw.text((4, 2), f"t={t}", fill=(255, 255, 255))
+        frames.append(frame)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=every * 100, loop=0)
+    return path

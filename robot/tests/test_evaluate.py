@@ -1,0 +1,58 @@
+"""The closed-loop evaluator: both backends drive the simulator alike, and the
+files it writes are what `hsarnn analyze` and the README read."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from reference.artifact import save_artifact
+from reference.config import named_config
+from reference.model import DPLModel
+from robot.evaluate import EvalConfig, evaluate, policy, run_trial
+from robot.task import StackingTask
+from robot.trajectories import read_trials
+
+pytest.importorskip("hsarnn")
+
+BOUNDS = np.array([[-0.5, -1.0, -0.5, -2.9, -0.5, 1.5, -1.5, 0.0], [0.5, 0.5, 0.5, -1.5, 0.5, 3.0, 0.5, 0.04]], np.float32)
+
+
+@pytest.fixture(scope="module")
+def artifacts(tmp_path_factory):
+    root = tmp_path_factory.mktemp("artifacts")
+    paths = {}
+    for name in ("sarnn", "hsarnnst"):
+        torch.manual_seed(1)
+        paths[name] = root / f"{name}.safetensors"
+        save_artifact(DPLModel(named_config(name)), BOUNDS, paths[name])
+    return paths
+
+
+@pytest.mark.parametrize("name", ["sarnn", "hsarnnst"])
+def test_rust_and_torch_backends_drive_the_same_trial(artifacts, name):
+    task, config = StackingTask(), EvalConfig(steps=40)
+    try:
+        trials = [run_trial(task, policy(artifacts[name], backend), "B", 0, config) for backend in ("rust", "torch")]
+    finally:
+        task.close()
+    rust, reference = trials
+    # f32 engine against f32 PyTorch (parity_tests bound one step at 1e-5); the simulator must not amplify it
+    np.testing.assert_allclose(rust.commanded, reference.commanded, atol=1e-4)
+    np.testing.assert_allclose(rust.measured, reference.measured, atol=1e-4)
+
+
+def test_evaluate_writes_table_trajectories_and_gif(artifacts, tmp_path):
+    config = EvalConfig(positions=("C", "D"), trials=2, steps=30)
+    result = evaluate(artifacts["sarnn"], "rust", tmp_path, config, progress=False)
+    assert set(result["positions"]) == {"C", "D"} and result["positions"]["C"]["taught"]
+    assert not result["positions"]["D"]["taught"]
+    on_disk = json.loads((tmp_path / "sarnn.json").read_text())
+    assert on_disk["average_success_rate"] == result["average_success_rate"]
+    assert "| sarnn |" in (tmp_path / "table.md").read_text() and "C*" in (tmp_path / "table.md").read_text()
+    trials = read_trials(tmp_path / "trajectories" / "sarnn" / "C.npz")
+    assert trials.commanded.shape == (2, 30, 8) and trials.rate_hz == 30.0
+    assert (tmp_path / "sarnn_C.gif").stat().st_size > 1000

@@ -40,16 +40,19 @@ test: setup
 	cargo test --release
 	$(PY) -m pytest
 
-# Synthetic data -> train (quick preset) -> export the artifact -> closed-loop replay
-# -> the same artifact in the Rust engine without Python -> latency against the peers.
+# Demonstrations in the simulator -> train (quick preset) -> export the artifact -> replay over the
+# recordings -> the same artifact in the Rust engine without Python -> latency against the peers ->
+# closed loop in the simulator at 3x speed -> hand-trajectory spread.
 demo: setup
-	@test -f $(DEMO)/data/joints.npy || $(VENV)/bin/hsarnn synth --out $(DEMO)/data
+	@test -f $(DEMO)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(DEMO)/data
 	$(VENV)/bin/hsarnn train --model hsarnnst --data $(DEMO)/data --out $(DEMO)/run --preset quick --resume
 	$(VENV)/bin/hsarnn export $(DEMO)/run/checkpoint --out $(DEMO)/hsarnnst.safetensors
 	$(VENV)/bin/hsarnn replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --out $(DEMO)/replay
 	$(RT) replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --mode control > $(DEMO)/rt_replay.txt
 	tail -n 1 $(DEMO)/rt_replay.txt
 	$(VENV)/bin/hsarnn bench --model $(DEMO)/hsarnnst.safetensors --threads 1 --out $(DEMO)/bench
+	$(VENV)/bin/hsarnn eval --model $(DEMO)/hsarnnst.safetensors --speed 3 --trials 2 --out $(DEMO)/eval
+	$(VENV)/bin/hsarnn analyze --trajectories $(DEMO)/eval/trajectories --out $(DEMO)/analysis
 
 clean:
 	rm -rf $(VENV) target $(DEMO)

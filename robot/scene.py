@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -127,12 +128,27 @@ SCENE_XML = """
 </mujoco>
 """
 
+EMPTY_PREFIX = "Attaching a spec with an empty prefix"
 CUP_FRICTION = 0.35  # smooth plastic
 # Collision groups: walls of two cups never touch (nested walls would jam in soft contacts); a wall meets
 # another cup's top (nesting, the pyramid's top cup on the two below), and everything meets the table and arm.
 SOLID, WALL, TOP = 1, 2, 4
 
 CUP_COLOURS = [(0.85, 0.15, 0.1, 1), (0.1, 0.35, 0.85, 1), (0.1, 0.7, 0.2, 1)]
+
+
+@contextmanager
+def _names_kept():
+    """Joint and body names stay the URDF's (an empty attach prefix). MuJoCo warns that such a model may not
+    save as XML, which it never is here: that warning is dropped, from its log file too; others reach Python."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None if EMPTY_PREFIX in message else warnings.warn(message))
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=EMPTY_PREFIX)
+            yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def build_model(layout: Layout = Layout()) -> mujoco.MjModel:
@@ -142,7 +158,8 @@ def build_model(layout: Layout = Layout()) -> mujoco.MjModel:
     arm.compiler.fusestatic = False  # keep `hand` and `tcp` as bodies
     for joint in arm.joints:
         joint.armature = ARMATURE.get(joint.name, 0.0)
-    spec.attach(arm, frame=spec.worldbody.add_frame(pos=[0, 0, 0]), prefix="")
+    with _names_kept():
+        spec.attach(arm, frame=spec.worldbody.add_frame(pos=[0, 0, 0]), prefix="")
     for geom in spec.geoms:
         geom.contype, geom.conaffinity = SOLID, SOLID | WALL | TOP
     for i, colour in enumerate(CUP_COLOURS):
@@ -150,13 +167,11 @@ def build_model(layout: Layout = Layout()) -> mujoco.MjModel:
     # the second finger mirrors the first, as the URDF's mimic tag says
     spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1="finger_joint2", name2="finger_joint1",
                       data=[0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
-    # grasp attachments, one per cup, switched on by the gripper rule (robot.servo)
+    # grasp attachments, one per cup, switched on by the gripper rule (robot.task)
     for i in range(len(CUP_COLOURS)):
         spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name=f"grasp{i}", name1="hand", name2=f"cup{i}", active=False,
                           objtype=mujoco.mjtObj.mjOBJ_BODY)
-    with warnings.catch_warnings():
-        # joint and body names stay the URDF's (no prefix); we never save the compiled model as XML
-        warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+    with _names_kept():
         return spec.compile()
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scene import CAMERA, CUP_COLOURS, Layout, build_model, cup_qpos, mujoco, reset
+from .scene import CAMERA, CUP_COLOURS, Layout, build_model, mujoco, reset
 from .servo import Servo, ServoConfig
 
 GRASP_MARGIN = 0.003

@@ -144,8 +144,11 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
                 bar.update()
             latencies.append(np.concatenate([t.latencies for t in trials]))
             successes = [t.success for t in trials]
-            results["positions"][position] = {"taught": position in TAUGHT, "success_rate": float(np.mean(successes)),
-                                              "successes": successes, "reasons": [t.reason for t in trials]}
+            results["positions"][position] = {
+                "taught": position in TAUGHT, "success_rate": float(np.mean(successes)), "successes": successes,
+                "reasons": [t.reason for t in trials],
+                "latency_ms": [{"p50": float(np.percentile(t.latencies, 50) * 1e3),
+                                "p99": float(np.percentile(t.latencies, 99) * 1e3)} for t in trials]}
             write_trials(out / "trajectories", TrialSet(agent.name, position, np.stack([t.commanded for t in trials]),
                                                         np.stack([t.measured for t in trials]), arm_joint_names(),
                                                         np.array(successes), config.rate_hz * config.speed))

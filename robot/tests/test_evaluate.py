@@ -50,6 +50,7 @@ def test_evaluate_writes_table_trajectories_and_gif(artifacts, tmp_path):
     result = evaluate(artifacts["sarnn"], "rust", tmp_path, config, progress=False)
     assert set(result["positions"]) == {"C", "D"} and result["positions"]["C"]["taught"]
     assert not result["positions"]["D"]["taught"]
+    assert len(result["positions"]["C"]["latency_ms"]) == 2 and result["latency_ms"]["p50"] > 0
     on_disk = json.loads((tmp_path / "sarnn.json").read_text())
     assert on_disk["average_success_rate"] == result["average_success_rate"]
     assert "| sarnn |" in (tmp_path / "table.md").read_text() and "C*" in (tmp_path / "table.md").read_text()

@@ -1,11 +1,11 @@
 """The scripted teacher: slow, smooth demonstrations of the whole task, as a
 person with a joystick would give them (about 40 s at 10 Hz).
 
-It reads the cups' true positions from the simulator, plans hand keyframes
-(above the stack, down around the top cup, close, lift, carry, lower, open,
-rise) for the three cups in turn, turns them into joint keyframes by IK, and
-joins those with minimum-jerk segments whose durations follow the distance
-moved, with pauses where the gripper opens or closes.
+For each cup in turn, when its turn comes, it reads where the cups are from
+the simulator, plans hand keyframes (above the stack, down around the top cup,
+close, straight up, carry, lower, open, rise), turns them into joint keyframes
+by IK, and joins those with minimum-jerk segments whose durations follow the
+largest joint move, with pauses before and while the gripper moves.
 """
 
 from __future__ import annotations

@@ -20,8 +20,8 @@ class ArmIK:
     def __init__(self, fk: PinocchioFK | None = None):
         self.fk = fk or PinocchioFK(ARM_URDF)
         self.frame = self.fk.frame_id(HAND_FRAME)
-        self.lower = np.array([j.lower for j in self.fk.table.independent])[:ARM_JOINTS]
-        self.upper = np.array([j.upper for j in self.fk.table.independent])[:ARM_JOINTS]
+        lower, upper = self.fk.table.limits()
+        self.lower, self.upper = lower[:ARM_JOINTS], upper[:ARM_JOINTS]
 
     def solve(self, position, rotation=DOWN, seed=None, tol: float = 1e-6, iterations: int = 300) -> np.ndarray:
         """Arm joints (7,) putting the hand frame at (position, rotation); raises if it cannot get within tol."""

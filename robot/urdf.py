@@ -92,10 +92,15 @@ class JointTable:
             raise UrdfError(f"{self.path}: {len(joint_names)} joint names for {q.shape[1]} columns")
         return q[:, self.columns(joint_names)]
 
-    def sample(self, count: int, rng: np.random.Generator) -> np.ndarray:
-        """Uniform configurations within the limits (continuous joints over [-pi, pi])."""
+    def limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper values of the independent joints (continuous joints over [-pi, pi])."""
         lower = np.array([-math.pi if j.kind == "continuous" else j.lower for j in self.independent])
         upper = np.array([math.pi if j.kind == "continuous" else j.upper for j in self.independent])
+        return lower, upper
+
+    def sample(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """Uniform configurations within the limits."""
+        lower, upper = self.limits()
         return rng.uniform(lower, upper, size=(count, len(lower)))
 
 

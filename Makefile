@@ -10,7 +10,7 @@ DEMO    := demo_out
 
 RT      := target/release/hsarnn-rt
 
-.PHONY: setup system demo test clean
+.PHONY: setup system demo test table1 clean
 
 setup: system $(VENV)/.built $(RT)
 
@@ -53,6 +53,26 @@ demo: setup
 	$(VENV)/bin/hsarnn bench --model $(DEMO)/hsarnnst.safetensors --threads 1 --out $(DEMO)/bench
 	$(VENV)/bin/hsarnn eval --model $(DEMO)/hsarnnst.safetensors --speed 3 --trials 2 --out $(DEMO)/eval
 	$(VENV)/bin/hsarnn analyze --trajectories $(DEMO)/eval/trajectories --out $(DEMO)/analysis
+
+# The paper's Table 1 and Fig. 2 for the four models (README, "Table 1"): two demonstrations per taught
+# position, the four trainings side by side with one thread each (a little more throughput on 2 cores
+# than one after another), then each model at 3x speed, 10 trials per position. EPOCHS=800 is the
+# paper preset in full (about 8 hours here). Interrupted trainings resume.
+TABLE1  := runs/table1
+MODELS  := sarnn hsarnn sarnnst hsarnnst
+EPOCHS  ?= 200
+table1: setup
+	@test -f $(TABLE1)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TABLE1)/data --per-position 2 --jitter 0.003
+	pids=; for m in $(MODELS); do \
+	  OMP_NUM_THREADS=1 $(VENV)/bin/hsarnn train --model $$m --data $(TABLE1)/data --out $(TABLE1)/$$m \
+	    --preset paper --epochs $(EPOCHS) --threads 1 --resume > $(TABLE1)/$$m.log 2>&1 & pids="$$pids $$!"; \
+	done; for p in $$pids; do wait $$p || { tail -n 5 $(TABLE1)/*.log; exit 1; }; done
+	for m in $(MODELS); do \
+	  $(VENV)/bin/hsarnn export $(TABLE1)/$$m/checkpoint --out $(TABLE1)/$$m.safetensors && \
+	  $(VENV)/bin/hsarnn eval --model $(TABLE1)/$$m.safetensors --speed 3 --trials 10 --out $(TABLE1)/eval || exit 1; \
+	done
+	$(VENV)/bin/hsarnn analyze --trajectories $(TABLE1)/eval/trajectories --out $(TABLE1)/analysis
+	cat $(TABLE1)/eval/table.md $(TABLE1)/analysis/spread.md
 
 clean:
 	rm -rf $(VENV) target $(DEMO)

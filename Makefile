@@ -57,10 +57,10 @@ demo: setup
 # The paper's Table 1 and Fig. 2 for the four models (README, "Table 1"): two demonstrations per taught
 # position, the four trainings side by side with one thread each (a little more throughput on 2 cores
 # than one after another), then each model at 3x speed, 10 trials per position. EPOCHS=800 is the
-# paper preset in full (about 8 hours here). Interrupted trainings resume.
+# paper preset in full (about 9 hours here). Interrupted trainings resume.
 TABLE1  := runs/table1
 MODELS  := sarnn hsarnn sarnnst hsarnnst
-EPOCHS  ?= 200
+EPOCHS  ?= 150
 table1: setup
 	@test -f $(TABLE1)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TABLE1)/data --per-position 2 --jitter 0.003
 	pids=; for m in $(MODELS); do \

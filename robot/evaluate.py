@@ -91,6 +91,7 @@ def policy(path: str | Path, backend: str):
 class Trial:
     success: bool
     reason: str
+    cups_grasped: int
     commanded: np.ndarray
     measured: np.ndarray
     points: np.ndarray  # (steps, 2k) attention points of each input image
@@ -118,7 +119,7 @@ def run_trial(task: StackingTask, agent, position: str, trial: int, config: Eval
             frames.append(image)
     task.advance(config.settle_seconds)
     outcome = task.outcome()
-    return Trial(outcome.success, outcome.reason, np.array(commanded), np.array(measured), np.array(points),
+    return Trial(outcome.success, outcome.reason, len(task.grasped), np.array(commanded), np.array(measured), np.array(points),
                  frames, np.array(latencies))
 
 
@@ -146,7 +147,7 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
             successes = [t.success for t in trials]
             results["positions"][position] = {
                 "taught": position in TAUGHT, "success_rate": float(np.mean(successes)), "successes": successes,
-                "reasons": [t.reason for t in trials],
+                "reasons": [t.reason for t in trials], "cups_grasped": [t.cups_grasped for t in trials],
                 "latency_ms": [{"p50": float(np.percentile(t.latencies, 50) * 1e3),
                                 "p99": float(np.percentile(t.latencies, 99) * 1e3)} for t in trials]}
             write_trials(out / "trajectories", TrialSet(agent.name, position, np.stack([t.commanded for t in trials]),
@@ -161,7 +162,8 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     results["average_success_rate"] = float(np.mean([p["success_rate"] for p in results["positions"].values()]))
     results["latency_ms"] = {"p50": float(np.percentile(all_latency, 50)), "p99": float(np.percentile(all_latency, 99))}
     (out / f"{agent.name}.json").write_text(json.dumps(results, indent=1) + "\n")
-    (out / "table.md").write_text(success_table(collect_results(out)))
+    rows = collect_results(out)
+    (out / "table.md").write_text(success_table(rows) + "\n" + grasp_table(rows))
     return results
 
 
@@ -176,17 +178,30 @@ def collect_results(out: Path) -> list[dict]:
     return [found[m] for m in _model_order(found)]
 
 
-def success_table(rows: list[dict]) -> str:
-    """The paper's Table 1: success rate (%) per start position and on average; taught positions marked."""
+def _position_table(rows: list[dict], value, fmt: str) -> str:
+    """Rows: models; columns: start positions (taught starred) and their mean; value(row, position) fills a cell."""
     positions = [p for p in POSITIONS if any(p in r["positions"] for r in rows)]
     head = [f"{p}*" if p in TAUGHT else p for p in positions]
     lines = ["| model | " + " | ".join(head) + " | average |", "|---" * (len(positions) + 2) + "|"]
     for r in rows:
-        cells = [f"{100 * r['positions'][p]['success_rate']:.0f}" if p in r["positions"] else "-" for p in positions]
-        lines.append(f"| {r['model']} | " + " | ".join(cells) + f" | {100 * r['average_success_rate']:.0f} |")
+        values = [value(r, p) for p in positions if p in r["positions"]]
+        cells = [format(value(r, p), fmt) if p in r["positions"] else "-" for p in positions]
+        lines.append(f"| {r['model']} | " + " | ".join(cells) + f" | {format(float(np.mean(values)), fmt)} |")
+    return "\n".join(lines) + "\n"
+
+
+def success_table(rows: list[dict]) -> str:
+    """The paper's Table 1: success rate (%) per start position and on average; taught positions marked."""
     speed = {r["speed"] for r in rows}
     return (f"Success rate (%) at {', '.join(f'{s:g}x' for s in sorted(speed))} speed, "
-            f"{rows[0]['trials'] if rows else 0} trials per position; * taught\n\n" + "\n".join(lines) + "\n")
+            f"{rows[0]['trials'] if rows else 0} trials per position; * taught\n\n"
+            + _position_table(rows, lambda r, p: 100 * r["positions"][p]["success_rate"], ".0f"))
+
+
+def grasp_table(rows: list[dict]) -> str:
+    """Cups grasped per trial (0..3), mean per start position: how far the trials got, success or not."""
+    return ("Cups grasped per trial (of 3), mean\n\n"
+            + _position_table(rows, lambda r, p: float(np.mean(r["positions"][p]["cups_grasped"])), ".1f"))
 
 
 def write_attention_gif(trial: Trial, path: Path, every: int = 4, scale: int = 3) -> Path:

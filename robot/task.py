@@ -58,6 +58,7 @@ class StackingTask:
         reset(self.model, self.data, position, arm_q, self.layout, jitter, rng)
         self.data.eq_active[self.welds] = 0
         self.held = None
+        self.grasped: set[int] = set()  # every cup attached since reset: how far a failed trial got
         self.servo.reset()
         self.advance(0.3)  # let the stack settle with the arm held still
 
@@ -133,6 +134,7 @@ class StackingTask:
         self.model.eq_data[eq, 10] = 1.0  # torque scale
         self.data.eq_active[eq] = 1
         self.held = i
+        self.grasped.add(i)
 
     def outcome(self) -> Outcome:
         if self.held is not None:

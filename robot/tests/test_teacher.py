@@ -32,6 +32,7 @@ def test_teacher_succeeds_at_every_position(task, position):
     task.reset(position, HOME, jitter=0.003, rng=np.random.default_rng(4))
     demo = Teacher().run(task, position)
     assert demo.outcome.success, demo.outcome.reason
+    assert task.grasped == {0, 1, 2}
     assert demo.images.shape == (400, 64, 64, 3) and demo.joints.shape == (400, 8)
 
 

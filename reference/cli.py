@@ -68,8 +68,10 @@ def _replay(args: argparse.Namespace) -> None:
     recorded = data.joint_tensor()[:, 1:].numpy()
     rmse = np.sqrt(((predicted - recorded) ** 2).mean(axis=(1, 2)))
     positions = data.meta.get("positions") or [str(i) for i in range(data.shape[0])]
+    by_position = {str(p): float(np.mean([e for q, e in zip(positions, rmse) if q == p])) for p in dict.fromkeys(positions)}
     summary = {"model": model.config.name, "feedback": args.feedback,
-               "rmse_normalised": {str(p): float(e) for p, e in zip(positions, rmse)}}
+               "rmse_normalised": by_position,  # mean over each position's sequences
+               "rmse_per_sequence": [float(e) for e in rmse]}
     args.out.mkdir(parents=True, exist_ok=True)
     np.save(args.out / "predicted_joints.npy", denormalize_joints(result.joints.numpy(), artifact.joint_bounds).astype(np.float32))
     (args.out / "replay.json").write_text(json.dumps(summary, indent=2) + "\n")

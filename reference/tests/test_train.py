@@ -102,6 +102,12 @@ def test_cli_train_export_replay(tiny_data, tmp_path, capsys):
     assert main(["replay", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"), "--out", str(tmp_path / "rep")]) == 0
     summary = json.loads((tmp_path / "rep" / "replay.json").read_text())
     assert summary["model"] == "sarnnst" and set(summary["rmse_normalised"]) == {"A", "C"}
+    meta_path = tmp_path / "data" / "dataset.json"
+    meta_path.write_text(json.dumps({**json.loads(meta_path.read_text()), "positions": ["C", "C"]}))
+    assert main(["replay", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"), "--out", str(tmp_path / "rep2")]) == 0
+    repeated = json.loads((tmp_path / "rep2" / "replay.json").read_text())
+    assert repeated["rmse_per_sequence"] == summary["rmse_per_sequence"]  # two sequences of one position: both kept
+    assert repeated["rmse_normalised"] == {"C": pytest.approx(sum(summary["rmse_per_sequence"]) / 2)}
     (tmp_path / "data" / "joints.npy").write_bytes(b"junk")
     assert main(["train", "--model", "sarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "bad")]) == 2
     assert "joints.npy: not a readable .npy array" in capsys.readouterr().err

@@ -184,9 +184,9 @@ def _position_table(rows: list[dict], value, fmt: str) -> str:
     head = [f"{p}*" if p in TAUGHT else p for p in positions]
     lines = ["| model | " + " | ".join(head) + " | average |", "|---" * (len(positions) + 2) + "|"]
     for r in rows:
-        values = [value(r, p) for p in positions if p in r["positions"]]
-        cells = [format(value(r, p), fmt) if p in r["positions"] else "-" for p in positions]
-        lines.append(f"| {r['model']} | " + " | ".join(cells) + f" | {format(float(np.mean(values)), fmt)} |")
+        values = {p: value(r, p) for p in positions if p in r["positions"]}
+        cells = [format(values[p], fmt) if p in values else "-" for p in positions]
+        lines.append(f"| {r['model']} | " + " | ".join(cells) + f" | {format(float(np.mean(list(values.values()))), fmt)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -102,6 +102,11 @@ class TrainConfig:
     # Share of the steps whose predicted next image enters the image loss (a fresh random subset per batch); the
     # image encoder and decoder run only there. EIPL: 1 (every step).
     image_loss_share: float = 1.0
+    # Optimiser steps on windows of `window` steps instead of whole sequences (0: whole sequences, as EIPL): more
+    # updates per frame seen. A window not at a sequence's start first runs the core, without gradients, over up to
+    # `burn_in` steps before it, so its state is not a cold start mid-motion.
+    window: int = 0
+    burn_in: int = 0
     # "eipl": xavier-uniform conv, conv-transpose and linear weights, zero biases, LSTM input weights xavier and
     # recurrent weights orthogonal; "torch": PyTorch's defaults
     init: Literal["eipl", "torch"] = "eipl"
@@ -130,6 +135,9 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.image_loss_share: {self.image_loss_share} is not in (0, 1]")
         if self.init not in ("eipl", "torch"):
             raise ValueError(f"TrainConfig.init: unknown initialisation {self.init!r}")
+        if self.window < 0 or self.window == 1 or self.burn_in < 0:
+            raise ValueError(f"TrainConfig: window must be 0 (whole sequences) or at least 2, burn_in non-negative; "
+                             f"got window {self.window}, burn_in {self.burn_in}")
         if self.epochs < 1 or self.batch_size < 1 or self.checkpoint_every < 1:
             raise ValueError("TrainConfig: epochs, batch_size and checkpoint_every must be positive")
 

@@ -125,6 +125,17 @@ class DPLModel(nn.Module):
         pred_images = self.decode_image(dec_decoded.flatten(0, 1), features).reshape(decoded.shape)
         return SequenceOutput(joint_out, self.decode_joints(joint_out), enc_points, dec, pred_images, image_steps)
 
+    def warm_state(self, images: torch.Tensor, joints: torch.Tensor, state: State | None = None) -> State:
+        """The core's state after teacher forcing over images (N, T, 3, H, W) and joints (N, T, D); no heads run.
+        Training on windows of a sequence starts each window from this state over the steps before it (burn-in)."""
+        n, t = joints.shape[:2]
+        enc_points = self.encode_points(images.flatten(0, 1)).reshape(n, t, -1)
+        if state is None:
+            state = self.initial_state(n, joints)
+        for i in range(t):
+            _, _, state = self.core(enc_points[:, i].to(joints.dtype), joints[:, i], state)
+        return state
+
     def step(self, image: torch.Tensor, joints: torch.Tensor, state: State | None = None, with_image: bool = True) -> StepOutput:
         """One closed-loop step: image (N, 3, H, W) in [0,1], joints (N, D) normalised.
 

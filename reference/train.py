@@ -47,6 +47,16 @@ def point_loss_ramp(epoch: int, ramp_epochs: int) -> float:
     return float((curve[epoch] - curve[0]) / (curve[-1] - curve[0]))
 
 
+def window_starts(steps: int, length: int, gen: torch.Generator) -> list[int]:
+    """Starts of the windows of `length` steps one epoch trains on in a sequence of `steps`: one at step 0 (the
+    closed loop starts there, from a zero state) and the rest tiling the sequence from a random offset, the last
+    moved back to end with the sequence. `length == steps`: the whole sequence, once."""
+    if length >= steps:
+        return [0]
+    offset = int(torch.randint(1, length + 1, (), generator=gen))
+    return sorted({0, *(min(start, steps - length) for start in range(offset, steps, length))})
+
+
 def sequence_losses(model: DPLModel, out: SequenceOutput, images: torch.Tensor, joints: torch.Tensor) -> dict[str, torch.Tensor]:
     """Output t predicts time t + 1: compare outputs [:-1] with clean targets [1:] (the image only at the output's
     `image_steps`, which never include the last step)."""
@@ -250,7 +260,9 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         ckpt = load_checkpoint(run.checkpoint)
         if ckpt["model_config"] != dataclasses.asdict(model_config):
             raise CheckpointError(f"{run.checkpoint}: model config differs from the one requested; refusing to resume")
-        saved = {k: v for k, v in ckpt["train_config"].items() if k != "epochs"}
+        # a field added to TrainConfig after the checkpoint was written counts as its default there
+        defaults = dataclasses.asdict(TrainConfig())
+        saved = {k: ckpt["train_config"].get(k, defaults[k]) for k in defaults if k != "epochs"}
         wanted = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "epochs"}
         if saved != wanted:
             diff = sorted(k for k in wanted if saved.get(k) != wanted[k])
@@ -296,17 +308,29 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         shard = order[rank * (n // world):(rank + 1) * (n // world)] if world > 1 else order
         ramp = point_loss_ramp(epoch, cfg.point_loss_ramp_epochs)
         sums = {"image_loss": 0.0, "joint_loss": 0.0, "point_loss": 0.0, "loss": 0.0}
-        batches = [shard[i:i + cfg.batch_size] for i in range(0, len(shard), cfg.batch_size)]
-        for idx in batches:
-            images, joints = images_all[idx], joints_all[idx]
-            x_images, x_joints = augment(images, joints, cfg, gen)
-            images, joints = images.to(device), joints.to(device)
+        length = min(cfg.window, steps) if cfg.window else steps
+        pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
+        pieces = [pieces[k] for k in torch.randperm(len(pieces), generator=gen)] if cfg.window else pieces
+        batches = [pieces[i:i + cfg.batch_size] for i in range(0, len(pieces), cfg.batch_size)]
+        frames = 0
+        for batch in batches:
+            warm = min(min(start for _, start in batch), cfg.burn_in)
+            sequences = torch.tensor([i for i, _ in batch])
+            span = torch.stack([torch.arange(start - warm, start + length) for _, start in batch])
+            images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
+            x_images, x_joints = (x.to(device) for x in augment(images, joints, cfg, gen))
+            images, joints = images[:, warm:].to(device), joints[:, warm:].to(device)
+            frames += len(batch) * length
             image_steps = None
             if cfg.image_loss_share < 1.0:  # the steps whose next image enters the loss, drawn afresh per batch
-                count = max(1, round(cfg.image_loss_share * (steps - 1)))
-                image_steps = torch.randperm(steps - 1, generator=gen)[:count].sort().values.to(device)
+                count = max(1, round(cfg.image_loss_share * (length - 1)))
+                image_steps = torch.randperm(length - 1, generator=gen)[:count].sort().values.to(device)
             with torch.autocast(device_type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
-                out = train_model(x_images.to(device), x_joints.to(device), image_steps=image_steps)
+                state = None
+                if warm:
+                    with torch.no_grad():
+                        state = model.warm_state(x_images[:, :warm], x_joints[:, :warm])
+                out = train_model(x_images[:, warm:], x_joints[:, warm:], state=state, image_steps=image_steps)
             parts = sequence_losses(model, out, images, joints)
             loss = weighted_loss(parts, cfg, ramp)
             optimizer.zero_grad(set_to_none=True)
@@ -324,7 +348,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         elapsed = time.perf_counter() - tic
         seconds.append(elapsed)
         losses = sums
-        frames = len(shard) * steps * world
+        frames *= world
         evaluated = {}
         if closed_loop is not None and rank == 0 and ((epoch + 1) % closed_loop.every == 0 or epoch + 1 == cfg.epochs):
             evaluated = _check_closed_loop(closed_loop, model, dataset.joint_bounds, run)

@@ -29,7 +29,8 @@ def _train(args: argparse.Namespace) -> None:
     _warn_if_recorded_on_another_arm(data.meta, args.data)
     _, _, joint_dim = data.shape
     config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
-    cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share)
+    cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
+                 joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size)
     check = None
     if args.eval_every:
         from reference.train import ClosedLoopCheck
@@ -232,6 +233,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     p.add_argument("--image-loss-share", type=float, help="share of steps whose next image enters the image loss, "
                    "a fresh random subset per batch (default: the preset's; 1 = every step, as EIPL)")
+    p.add_argument("--window", type=int, help="train on windows of this many steps (0: whole sequences, as EIPL)")
+    p.add_argument("--burn-in", type=int, help="steps run without gradients before a window to warm its state")
+    p.add_argument("--batch-size", type=int, help="sequences (or windows) per optimiser step")
+    p.add_argument("--joint-noise", type=float, help="std of the Gaussian noise on the input joints, [0, 1] scale "
+                   "(default: the preset's; EIPL: 0.1)")
     p.add_argument("--eval-every", type=int, default=0, metavar="N",
                    help="every N epochs, run the current weights in the simulator on the dataset's positions (success "
                         "and cups grasped into metrics.jsonl and the figure; best weights as RUN_DIR/best.safetensors)")

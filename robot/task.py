@@ -4,7 +4,13 @@ success rule behind one small interface (reset, observe, command, advance).
 Grasping uses an attachment rule, not friction alone: when the gripper has
 closed to within 3 mm of a cup's wall with the hand frame inside that cup's
 top band and on its axis (within 12 mm), the cup is welded to the hand; it is
-let go when the fingers open 6 mm beyond the wall. Why: a two-finger grip on
+let go when the fingers open 4 mm beyond the wall. "The wall" is the one the
+fingers meet: with the hand off the axis by d along the fingers' line, the
+far finger touches the wall at radius + d and the fingers stall there (the
+nested cup cannot slide to centre itself), so the rule measures the opening
+against radius + d. Measured against the radius alone, an offset above 3 mm
+along the fingers could never grasp, and an open-loop replay of a
+demonstration failed in 4 of 15 trials at the evaluation's 3 mm cup jitter. Why: a two-finger grip on
 a light tapered cup held by soft contacts slips in MuJoCo unless the contact
 model is tuned far from its defaults, and the task is about where the arm
 goes, not about friction. The rule cannot grasp a cup the fingers are not
@@ -26,7 +32,7 @@ from .scene import CAMERA, CUP_COLOURS, Layout, build_model, mujoco, reset
 from .servo import Servo, ServoConfig
 
 GRASP_MARGIN = 0.003
-RELEASE_MARGIN = 0.006
+RELEASE_MARGIN = 0.004
 AXIS_TOLERANCE = 0.012
 
 
@@ -100,9 +106,10 @@ class StackingTask:
     def _grasp_rule(self) -> None:
         opening = self.data.qpos[self.finger]
         tcp = self.data.xpos[self.tcp]
+        fingers = self.data.xmat[self.hand].reshape(3, 3)[:, 1]  # the line the fingers move along
         if self.held is not None:
             mouth, axis = self.cup_pose(self.held)
-            if opening > self._wall_radius(mouth, axis, tcp) + RELEASE_MARGIN:
+            if opening > self._wall_distance(mouth, axis, tcp, fingers) + RELEASE_MARGIN:
                 self.data.eq_active[self.welds[self.held]] = 0
                 self.held = None
             return
@@ -111,13 +118,17 @@ class StackingTask:
             height = float(np.dot(tcp - mouth, axis))
             off_axis = np.linalg.norm((tcp - mouth) - height * axis)
             in_band = self.layout.cup.height - 0.035 < height < self.layout.cup.height
-            if in_band and off_axis < AXIS_TOLERANCE and opening < self._wall_radius(mouth, axis, tcp) + GRASP_MARGIN:
+            if in_band and off_axis < AXIS_TOLERANCE and opening < self._wall_distance(mouth, axis, tcp, fingers) + GRASP_MARGIN:
                 self._attach(i)
                 return
 
-    def _wall_radius(self, mouth: np.ndarray, axis: np.ndarray, tcp: np.ndarray) -> float:
-        height = float(np.clip(np.dot(tcp - mouth, axis), 0.0, self.layout.cup.height))
-        return self.layout.cup.radius_at(height)
+    def _wall_distance(self, mouth: np.ndarray, axis: np.ndarray, tcp: np.ndarray, fingers: np.ndarray) -> float:
+        """How far from the hand's centre the fingers meet the cup's wall: its radius at the hand's height plus
+        the hand's offset from the cup's axis along the fingers' line."""
+        relative = tcp - mouth
+        height = float(np.dot(relative, axis))
+        radial = relative - height * axis
+        return self.layout.cup.radius_at(float(np.clip(height, 0.0, self.layout.cup.height))) + abs(float(np.dot(radial, fingers)))
 
     def _attach(self, i: int) -> None:
         """Weld cup i to the hand where it is now (relative pose of the cup in the hand's frame)."""

@@ -172,3 +172,50 @@ def test_image_steps_decode_exactly_those_steps(name, tiny_data):
     torch.testing.assert_close(part.joint_out, full.joint_out, rtol=0, atol=0)
     expected = torch.nn.functional.mse_loss(full.images[:, steps], images[:, steps + 1])
     torch.testing.assert_close(sequence_losses(model, part, images, joints)["image_loss"], expected)
+
+
+@pytest.mark.parametrize("steps,length", [(400, 50), (37, 10), (12, 12), (12, 40)])
+def test_window_starts_tile_the_sequence_from_step_zero(steps, length):
+    from reference.train import window_starts
+
+    for seed in range(20):
+        starts = window_starts(steps, min(length, steps), torch.Generator().manual_seed(seed))
+        covered = set()
+        for start in starts:
+            assert 0 <= start <= steps - min(length, steps)
+            covered.update(range(start, start + min(length, steps)))
+        assert starts[0] == 0 and covered == set(range(steps)), (seed, starts)
+        assert len(starts) <= steps // min(length, steps) + 2
+
+
+@pytest.mark.parametrize("name", ["sarnn", "hsarnnst"])
+def test_warm_state_is_the_teacher_forced_state(name, tiny_data):
+    from reference.model import DPLModel
+
+    torch.manual_seed(0)
+    model = DPLModel(_config(name)).eval()
+    images, joints = tiny_data.image_tensor()[:2, :9], tiny_data.joint_tensor()[:2, :9]
+    with torch.no_grad():
+        state = model.warm_state(images[:, :5], joints[:, :5])
+        whole = model(images, joints)
+        rest = model(images[:, 5:], joints[:, 5:], state=state)
+    torch.testing.assert_close(rest.joint_out, whole.joint_out[:, 5:], rtol=0, atol=1e-6)
+
+
+def test_windowed_training_learns_and_resumes_exactly(tiny_data, tmp_path):
+    windowed = TrainConfig(**{**OVERFIT.__dict__, "epochs": 60, "window": 6, "burn_in": 3, "batch_size": 3,
+                              "checkpoint_every": 30})
+    losses = []
+    full = train(_config("sarnn"), tiny_data, tmp_path / "full", windowed, progress=False,
+                 on_epoch_end=lambda epoch, l: losses.append(l["loss"]))
+    assert losses[-1] < losses[0] / 5, f"loss {losses[0]:.4g} -> {losses[-1]:.4g}"
+
+    def crash_at_40(epoch, losses):
+        if epoch == 40:
+            raise Crash
+
+    with pytest.raises(Crash):
+        train(_config("sarnn"), tiny_data, tmp_path / "run", windowed, progress=False, on_epoch_end=crash_at_40)
+    resumed = train(_config("sarnn"), tiny_data, tmp_path / "run", windowed, resume=True, progress=False)
+    assert resumed.epochs_run == 30
+    _assert_same_weights(_weights(full.model), _weights(resumed.model))

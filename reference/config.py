@@ -120,7 +120,9 @@ class TrainConfig:
     hue: float = 0.04  # shift uniform in [0, hue] turns
     # "bf16" runs the image encoder and decoder under bfloat16 autocast; the
     # position encoder stays float32 because a temperature of 1e-4 would
-    # amplify bf16 rounding of its logits 1e4-fold.
+    # amplify bf16 rounding of its logits 1e4-fold, and the recurrent core and
+    # the heads stay float32 because the joints they output need more than
+    # bf16's three digits.
     precision: Literal["fp32", "bf16"] = "fp32"
     channels_last: bool = False
     # Subnormals from the heatmaps and the 1e-4 softmax make x86 arithmetic slow; flush them.

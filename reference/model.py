@@ -112,15 +112,18 @@ class DPLModel(nn.Module):
         enc_points = self.encode_points(frames).reshape(n, t, -1)
         decoded = images if image_steps is None else images[:, image_steps]
         features = self.encode_features(decoded.flatten(0, 1))
-        if state is None:
-            state = self.initial_state(n, joints)
-        # Only the core is sequential; the heads feed nothing back under teacher forcing, so they run batched.
-        points_hidden, joints_hidden = [], []
-        for i in range(t):
-            hp, hj, state = self.core(enc_points[:, i].to(joints.dtype), joints[:, i], state)
-            points_hidden.append(hp)
-            joints_hidden.append(hj)
-        joint_out, dec = self.heads(torch.stack(points_hidden, dim=1), torch.stack(joints_hidden, dim=1))
+        # The core and the heads stay float32 under autocast: the joints are the output, and bf16 keeps three digits.
+        with torch.autocast(joints.device.type, enabled=False):
+            joints = at_least_float32(joints)
+            if state is None:
+                state = self.initial_state(n, joints)
+            # Only the core is sequential; the heads feed nothing back under teacher forcing, so they run batched.
+            points_hidden, joints_hidden = [], []
+            for i in range(t):
+                hp, hj, state = self.core(enc_points[:, i].to(joints.dtype), joints[:, i], state)
+                points_hidden.append(hp)
+                joints_hidden.append(hj)
+            joint_out, dec = self.heads(torch.stack(points_hidden, dim=1), torch.stack(joints_hidden, dim=1))
         dec_decoded = dec if image_steps is None else dec[:, image_steps]
         pred_images = self.decode_image(dec_decoded.flatten(0, 1), features).reshape(decoded.shape)
         return SequenceOutput(joint_out, self.decode_joints(joint_out), enc_points, dec, pred_images, image_steps)
@@ -130,10 +133,12 @@ class DPLModel(nn.Module):
         Training on windows of a sequence starts each window from this state over the steps before it (burn-in)."""
         n, t = joints.shape[:2]
         enc_points = self.encode_points(images.flatten(0, 1)).reshape(n, t, -1)
-        if state is None:
-            state = self.initial_state(n, joints)
-        for i in range(t):
-            _, _, state = self.core(enc_points[:, i].to(joints.dtype), joints[:, i], state)
+        with torch.autocast(joints.device.type, enabled=False):
+            joints = at_least_float32(joints)
+            if state is None:
+                state = self.initial_state(n, joints)
+            for i in range(t):
+                _, _, state = self.core(enc_points[:, i].to(joints.dtype), joints[:, i], state)
         return state
 
     def step(self, image: torch.Tensor, joints: torch.Tensor, state: State | None = None, with_image: bool = True) -> StepOutput:

@@ -70,3 +70,19 @@ def test_config_round_trips_through_json_and_rejects_unknown_fields():
         ModelConfig.from_dict({"name": "sarnn", "hiden_dim": 3})
     with pytest.raises(ValueError, match="unknown model"):
         named_config("lstm")
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_bf16_autocast_leaves_the_joint_path_in_float32(name):
+    """Training's bf16 autocast may round the image encoder and decoder only: the points come from a float32
+    encoder and the core and heads run in float32, so the joint outputs match a float32 pass to round-off."""
+    torch.manual_seed(0)
+    model = DPLModel(named_config(name, image_size=(24, 24))).eval()
+    images, joints = torch.rand(2, 5, 3, 24, 24), torch.rand(2, 5, 8)
+    with torch.no_grad():
+        plain = model(images, joints)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            mixed = model(images, joints)
+    assert mixed.joint_out.dtype == torch.float32
+    torch.testing.assert_close(mixed.joint_out, plain.joint_out, rtol=0, atol=1e-6)
+    assert mixed.images.dtype == torch.bfloat16  # the decoder did run in bf16

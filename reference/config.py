@@ -107,6 +107,11 @@ class TrainConfig:
     # `burn_in` steps before it, so its state is not a cold start mid-motion.
     window: int = 0
     burn_in: int = 0
+    # Share of the model's own prediction mixed into each step's joint input (reference.model.DPLModel.forward),
+    # ramped in linearly over `feedback_ramp_epochs`: the closed loop feeds back what its commands reached, and a
+    # model trained only on recorded joints drifts away once its own errors come back (0: teacher forcing, EIPL).
+    feedback: float = 0.0
+    feedback_ramp_epochs: int = 0
     # "eipl": xavier-uniform conv, conv-transpose and linear weights, zero biases, LSTM input weights xavier and
     # recurrent weights orthogonal; "torch": PyTorch's defaults
     init: Literal["eipl", "torch"] = "eipl"
@@ -137,6 +142,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.image_loss_share: {self.image_loss_share} is not in (0, 1]")
         if self.init not in ("eipl", "torch"):
             raise ValueError(f"TrainConfig.init: unknown initialisation {self.init!r}")
+        if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0:
+            raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp)")
         if self.window < 0 or self.window == 1 or self.burn_in < 0:
             raise ValueError(f"TrainConfig: window must be 0 (whole sequences) or at least 2, burn_in non-negative; "
                              f"got window {self.window}, burn_in {self.burn_in}")

@@ -102,11 +102,14 @@ class DPLModel(nn.Module):
         return self.softmax_transform.decode(joint_out, self.config.st_decode)
 
     def forward(self, images: torch.Tensor, joints: torch.Tensor, state: State | None = None,
-                image_steps: torch.Tensor | None = None) -> SequenceOutput:
+                image_steps: torch.Tensor | None = None, feedback: float = 0.0) -> SequenceOutput:
         """Teacher forcing over a sequence: images (N, T, 3, H, W) in [0,1], joints (N, T, D) normalised.
 
         `image_steps` (S,) limits the image encoder and decoder to those steps: they feed nothing back, so a
-        training run that takes its image loss on a subset of steps need not compute the rest."""
+        training run that takes its image loss on a subset of steps need not compute the rest.
+        `feedback` in [0, 1] mixes the model's own (detached, decoded) prediction into each step's joint input,
+        x_t <- (1 - feedback) x_t + feedback y_(t-1), as the closed loop feeds back the joints its commands
+        reached (scheduled sampling); 0 is pure teacher forcing."""
         n, t = joints.shape[:2]
         frames = images.flatten(0, 1)
         enc_points = self.encode_points(frames).reshape(n, t, -1)
@@ -117,12 +120,19 @@ class DPLModel(nn.Module):
             joints = at_least_float32(joints)
             if state is None:
                 state = self.initial_state(n, joints)
-            # Only the core is sequential; the heads feed nothing back under teacher forcing, so they run batched.
             points_hidden, joints_hidden = [], []
+            x = joints[:, 0]
             for i in range(t):
-                hp, hj, state = self.core(enc_points[:, i].to(joints.dtype), joints[:, i], state)
+                hp, hj, state = self.core(enc_points[:, i].to(joints.dtype), x, state)
                 points_hidden.append(hp)
                 joints_hidden.append(hj)
+                if i + 1 < t:
+                    x = joints[:, i + 1]
+                    if feedback:
+                        with torch.no_grad():
+                            guess = self.decode_joints(self.heads(hp, hj)[0])
+                        x = torch.lerp(x, guess, feedback)
+            # Without feedback the heads feed nothing back, so they run batched over time.
             joint_out, dec = self.heads(torch.stack(points_hidden, dim=1), torch.stack(joints_hidden, dim=1))
         dec_decoded = dec if image_steps is None else dec[:, image_steps]
         pred_images = self.decode_image(dec_decoded.flatten(0, 1), features).reshape(decoded.shape)

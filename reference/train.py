@@ -307,6 +307,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         order = torch.randperm(n, generator=gen)
         shard = order[rank * (n // world):(rank + 1) * (n // world)] if world > 1 else order
         ramp = point_loss_ramp(epoch, cfg.point_loss_ramp_epochs)
+        feedback = cfg.feedback * min(1.0, (epoch + 1) / cfg.feedback_ramp_epochs) if cfg.feedback_ramp_epochs else cfg.feedback
         sums = {"image_loss": 0.0, "joint_loss": 0.0, "point_loss": 0.0, "loss": 0.0}
         length = min(cfg.window, steps) if cfg.window else steps
         pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
@@ -330,7 +331,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 if warm:
                     with torch.no_grad():
                         state = model.warm_state(x_images[:, :warm], x_joints[:, :warm])
-                out = train_model(x_images[:, warm:], x_joints[:, warm:], state=state, image_steps=image_steps)
+                out = train_model(x_images[:, warm:], x_joints[:, warm:], state=state, image_steps=image_steps,
+                                  feedback=feedback)
             parts = sequence_losses(model, out, images, joints)
             loss = weighted_loss(parts, cfg, ramp)
             optimizer.zero_grad(set_to_none=True)
@@ -357,7 +359,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 os.replace(run.latest, run.best)
         if rank == 0:
             with run.metrics.open("a") as fh:
-                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "seconds": elapsed,
+                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": feedback, "seconds": elapsed,
                                      "frames_per_second": frames / elapsed,
                                      **{f"closed_loop_{k}": v for k, v in evaluated.items()}}) + "\n")
         bar.set_postfix(loss=f"{sums['loss']:.4g}", joint=f"{sums['joint_loss']:.3g}", img=f"{sums['image_loss']:.3g}",

@@ -30,7 +30,8 @@ def _train(args: argparse.Namespace) -> None:
     _, _, joint_dim = data.shape
     config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
-                 joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size)
+                 joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
+                 lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp)
     check = None
     if args.eval_every:
         from reference.train import ClosedLoopCheck
@@ -236,6 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window", type=int, help="train on windows of this many steps (0: whole sequences, as EIPL)")
     p.add_argument("--burn-in", type=int, help="steps run without gradients before a window to warm its state")
     p.add_argument("--batch-size", type=int, help="sequences (or windows) per optimiser step")
+    p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
+    p.add_argument("--feedback", type=float, help="share of the model's own prediction in the joint input (0: teacher "
+                   "forcing, as EIPL; 1: the closed loop's)")
+    p.add_argument("--feedback-ramp", type=int, help="epochs over which the feedback share ramps in linearly")
     p.add_argument("--joint-noise", type=float, help="std of the Gaussian noise on the input joints, [0, 1] scale "
                    "(default: the preset's; EIPL: 0.1)")
     p.add_argument("--eval-every", type=int, default=0, metavar="N",

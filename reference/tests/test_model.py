@@ -86,3 +86,17 @@ def test_bf16_autocast_leaves_the_joint_path_in_float32(name):
     assert mixed.joint_out.dtype == torch.float32
     torch.testing.assert_close(mixed.joint_out, plain.joint_out, rtol=0, atol=1e-6)
     assert mixed.images.dtype == torch.bfloat16  # the decoder did run in bf16
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+@pytest.mark.parametrize("feedback", [0.5, 1.0])
+def test_feedback_in_training_is_the_rollout_it_imitates(name, feedback):
+    """forward(feedback=f) feeds back its own predictions exactly as reference.rollout steps the model."""
+    torch.manual_seed(1)
+    model = DPLModel(named_config(name, image_size=(24, 24))).eval()
+    images, joints = torch.rand(2, 6, 3, 24, 24), torch.rand(2, 6, 8)
+    with torch.no_grad():
+        trained = model(images, joints, feedback=feedback)
+        stepped = rollout(model, images, joints, feedback=feedback, with_image=False)
+    torch.testing.assert_close(trained.joints, stepped.joints, rtol=0, atol=1e-5)
+    assert not torch.allclose(trained.joints, model(images, joints).joints)  # feedback did change the inputs

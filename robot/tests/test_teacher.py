@@ -105,3 +105,19 @@ def test_train_warns_about_demonstrations_of_another_arm(capsys, tmp_path):
     _warn_if_recorded_on_another_arm({"servo": {**current, "kd": [0.0] * 8}}, tmp_path)
     err = capsys.readouterr().err
     assert "warning" in err and "kd" in err and str(tmp_path) in err
+
+
+@pytest.mark.parametrize("shift_mm", [-5.0, 5.0])
+def test_replay_grasps_cups_moved_5_mm_along_the_fingers(task, demo_c, shift_mm):
+    """The grasp rule's 12 mm axis tolerance holds along the fingers' line too: the nominal lesson's joints, replayed
+    open loop with the whole stack moved 5 mm along the fingers (world x at the grasp), still take all three cups
+    and stack them. (Measured against the cup's radius alone, the stalled fingers stayed 5 mm beyond it: no grasp.)"""
+    from robot.scene import cup_qpos
+
+    task.reset("C", HOME)
+    for i in range(task.cups):
+        task.data.qpos[cup_qpos(task.model, i).start] += shift_mm / 1000
+    task.play(demo_c.joints[1:], 0.1)
+    task.advance(1.0)
+    assert task.grasped == {0, 1, 2}
+    assert task.outcome().success, task.outcome().reason

@@ -39,12 +39,23 @@ def _train(args: argparse.Namespace) -> None:
         taught = ",".join(dict.fromkeys(str(p) for p in data.meta.get("positions", []))) or "A,C,E"
         speeds = tuple(float(k) for k in args.eval_speeds.split(","))
         check = ClosedLoopCheck(args.eval_every, lambda artifact: _closed_loop(artifact, taught, speeds, args.eval_trials))
+    if int(os.environ.get("RANK", "0")) == 0:
+        from reference.record import log_session
+
+        log_session(args.out)
     result = train(config, data, args.out, cfg, resume=args.resume, device=args.device, closed_loop=check,
                    validation=validation)
     if int(os.environ.get("RANK", "0")) == 0:  # one report under torchrun
         print(json.dumps({"run_dir": str(result.run_dir.root), "epochs_run": result.epochs_run,
                           "seconds_per_epoch": result.seconds_per_epoch, "frames_per_second": result.frames_per_second,
                           "final_losses": result.final_losses}, indent=2))
+
+
+def _ship(args: argparse.Namespace) -> None:
+    from reference.record import ship
+
+    for path in ship(args.run_dir, args.out, args.weights):
+        print(f"wrote {path}")
 
 
 def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], trials: int) -> dict[str, float]:
@@ -249,6 +260,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-speeds", default="1,3", help="speeds of the closed-loop check")
     p.add_argument("--eval-trials", type=int, default=2, help="seeded trials per position and speed in the check")
     p.set_defaults(func=_train)
+
+    p = sub.add_parser("ship", help="copy a run's best (or latest) weights to OUT.safetensors with its training "
+                       "record OUT.json")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--out", required=True, type=Path, help="e.g. models/sarnn (writes .safetensors and .json)")
+    p.add_argument("--weights", default="best", choices=("best", "latest"))
+    p.set_defaults(func=_ship)
 
     p = sub.add_parser("export", help="write the single-file .safetensors artifact of a checkpoint")
     p.add_argument("checkpoint", type=Path, help="RUN_DIR/checkpoint, or RUN_DIR")

@@ -138,6 +138,19 @@ def test_closed_loop_check_keeps_the_best_weights_and_resumes_with_them(tiny_dat
     _assert_same_weights(load_artifact(tmp_path / "best.safetensors").model.state_dict(), seen[1])
     assert (tmp_path / "loss_curve.png").is_file()
 
+    # what gets shipped: the best weights and a record of the run that made them
+    from reference.record import ship
+
+    artifact, record_path = ship(tmp_path, tmp_path / "shipped" / "sarnn")
+    _assert_same_weights(load_artifact(artifact).model.state_dict(), seen[1])
+    record = json.loads(record_path.read_text())
+    assert record["model"] == "sarnn" and record["epochs"] == 8 and record["weights_epoch"] == 4
+    assert [c["epoch"] for c in record["closed_loop_checks"]] == [2, 4, 6, 8]
+    assert [c["success"] for c in record["closed_loop_checks"]] == [0.5, 1.0, 0.5, 0.0]
+    assert record["train_config"]["epochs"] == 8 and record["data_shape"] == list(tiny_data.shape)
+    assert set(record["final_losses"]) == {"image_loss", "joint_loss", "point_loss", "loss"}
+    assert record["training_seconds"] > 0
+
 
 def test_closed_loop_check_must_report_success(tiny_data, tmp_path):
     from reference.train import ClosedLoopCheck
@@ -151,6 +164,8 @@ def test_train_on_eipl_layout_logs_validation_loss(eipl_dir, tmp_path, capsys):
     assert main(["train", "--model", "sarnn", "--data", str(eipl_dir), "--out", str(tmp_path / "run"),
                  "--preset", "quick", "--epochs", "2"]) == 0
     assert "10 Hz" in capsys.readouterr().err  # what is assumed without dataset.json is said
+    sessions = json.loads((tmp_path / "run" / "sessions.json").read_text())
+    assert len(sessions) == 1 and sessions[0]["machine"]["cores"] >= 1
     rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     assert len(rows) == 2
     for row in rows:

@@ -1,0 +1,81 @@
+"""The training record shipped beside a trained model: how to make it again and what it reached.
+
+`RUN_DIR/sessions.json` gets one entry per `hsarnn train` invocation on the run (the command line, when, on what
+machine); `ship` copies the chosen weights of a run to `OUT.safetensors` and writes `OUT.json` from the run's
+configs, its sessions and its metrics: epochs, wall time, final losses and every closed-loop check."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import shutil
+import sys
+from pathlib import Path
+
+SESSIONS = "sessions.json"
+
+
+def machine() -> dict:
+    import torch
+
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
+            "python": platform.python_version(), "system": platform.platform()}
+
+
+def log_session(run_dir: str | os.PathLike, argv: list[str] | None = None) -> None:
+    """Append this invocation to RUN_DIR/sessions.json (written whole, then renamed, so a crash keeps the old one)."""
+    path = Path(run_dir) / SESSIONS
+    sessions = json.loads(path.read_text()) if path.exists() else []
+    sessions.append({"argv": list(sys.argv if argv is None else argv),
+                     "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                     "machine": machine()})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(sessions, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def training_record(run_dir: str | os.PathLike) -> dict:
+    root = Path(run_dir)
+    run = json.loads((root / "run.json").read_text())
+    rows = [json.loads(line) for line in (root / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    if not rows:
+        raise ValueError(f"{root / 'metrics.jsonl'}: no epochs logged")
+    checks = [{k.removeprefix("closed_loop_"): v for k, v in r.items() if k.startswith("closed_loop_") or k == "epoch"}
+              for r in rows if any(k.startswith("closed_loop_") for k in r)]
+    last = rows[-1]
+    sessions = json.loads((root / SESSIONS).read_text()) if (root / SESSIONS).exists() else []
+    return {"model": run["model"]["name"], "model_config": run["model"], "train_config": run["train"],
+            "data": run["data"], "data_shape": run["shape"], "epochs": last["epoch"],
+            "training_seconds": round(sum(r["seconds"] for r in rows), 1),
+            "final_losses": {k: v for k, v in last.items() if k.endswith("_loss") or k == "loss"},
+            "closed_loop_checks": checks, "sessions": sessions}
+
+
+def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "best") -> tuple[Path, Path]:
+    """RUN_DIR/{weights}.safetensors -> OUT.safetensors, and its record -> OUT.json."""
+    root, out = Path(run_dir), Path(out)
+    source = root / f"{weights}.safetensors"
+    if not source.is_file():
+        raise FileNotFoundError(f"{source}: missing (weights are written by the closed-loop checks, --eval-every)")
+    record = training_record(root)
+    record["weights"] = weights
+    if weights == "best":
+        from .train import load_checkpoint
+
+        record["weights_epoch"] = (load_checkpoint(root / "checkpoint").get("best") or {}).get("epoch")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    artifact, record_path = out.with_suffix(".safetensors"), out.with_suffix(".json")
+    shutil.copyfile(source, artifact)
+    record_path.write_text(json.dumps(record, indent=1) + "\n")
+    return artifact, record_path

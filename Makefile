@@ -42,7 +42,8 @@ test: setup
 
 # Demonstrations in the simulator -> train (quick preset) -> export the artifact -> replay over the
 # recordings -> the same artifact in the Rust engine without Python -> latency against the peers ->
-# closed loop in the simulator at 3x speed -> hand-trajectory spread.
+# the shipped HSARNNST (models/) in closed loop in the simulator at 3x speed at all five positions ->
+# its hand-trajectory spread.
 demo: setup
 	@test -f $(DEMO)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(DEMO)/data
 	$(VENV)/bin/hsarnn train --model hsarnnst --data $(DEMO)/data --out $(DEMO)/run --preset quick --resume
@@ -51,7 +52,7 @@ demo: setup
 	$(RT) replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --mode control > $(DEMO)/rt_replay.txt
 	tail -n 1 $(DEMO)/rt_replay.txt
 	$(VENV)/bin/hsarnn bench --model $(DEMO)/hsarnnst.safetensors --threads 1 --out $(DEMO)/bench
-	$(VENV)/bin/hsarnn eval --model $(DEMO)/hsarnnst.safetensors --speed 3 --trials 2 --out $(DEMO)/eval
+	$(VENV)/bin/hsarnn eval --model models/hsarnnst.safetensors --speed 3 --trials 2 --out $(DEMO)/eval
 	$(VENV)/bin/hsarnn analyze --trajectories $(DEMO)/eval/trajectories --out $(DEMO)/analysis
 
 # The paper's Table 1 and Fig. 2 for the four models (README, "Table 1"): two demonstrations per taught

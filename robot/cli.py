@@ -217,6 +217,16 @@ def _eval(args: argparse.Namespace) -> None:
           f"trajectories for `hsarnn analyze` in {args.out / 'trajectories'}")
 
 
+def _sweep(args: argparse.Namespace) -> None:
+    from .sweep import sweep
+
+    speeds = [float(k) for k in args.speeds.split(",")]
+    positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
+    sweep(args.models, speeds, args.out, args.trials, positions, args.backend)
+    print((args.out / "sweep.md").read_text(), end="")
+    print(f"wrote {args.out / 'sweep.json'} and {args.out / 'success_vs_speed.png'}")
+
+
 def _feasibility(args: argparse.Namespace) -> None:
     from .feasibility import measure, write
 
@@ -319,6 +329,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, type=Path, help="directory: <model>.json, table.md, trajectories/, <model>_C.gif")
     p.set_defaults(func=_eval)
+
+    p = sub.add_parser("sweep", help="models in closed loop at several speeds: success against speed, table and figure")
+    p.add_argument("models", nargs="+", type=Path, help="model artifacts (.safetensors)")
+    p.add_argument("--speeds", default="1,2,3,4,5")
+    p.add_argument("--positions", default="A,B,C,D,E")
+    p.add_argument("--trials", type=int, default=10, help="seeded trials per position and speed")
+    p.add_argument("--backend", default="rust", choices=("rust", "torch"))
+    p.add_argument("--out", required=True, type=Path, help="directory: <k>x/ per speed, sweep.md, sweep.json, "
+                   "success_vs_speed.png")
+    p.set_defaults(func=_sweep)
 
     p = sub.add_parser("feasibility", help="the arm without a model: the teacher run k times faster, and a 1x "
                        "demonstration's measured joints replayed open loop at kx (success, hand lag)")

@@ -59,3 +59,24 @@ def test_evaluate_writes_table_trajectories_and_gif(artifacts, tmp_path):
     trials = read_trials(tmp_path / "trajectories" / "sarnn" / "C.npz")
     assert trials.commanded.shape == (2, 30, 8) and trials.rate_hz == 30.0
     assert (tmp_path / "sarnn_C.gif").stat().st_size > 1000
+
+
+def test_sweep_tabulates_success_by_speed(artifacts, tmp_path):
+    from robot.sweep import sweep
+
+    table = sweep([artifacts["sarnn"], artifacts["hsarnnst"]], [1.0, 3.0], tmp_path, trials=1, positions=("B", "C"),
+                  progress=False, steps=8)
+    assert list(table) == ["sarnn", "hsarnnst"] and list(table["sarnn"]) == [1.0, 3.0]
+    for speed in ("1x", "3x"):
+        assert {p.name for p in (tmp_path / speed).glob("*.json")} == {"sarnn.json", "hsarnnst.json"}
+    # the figures come from the per-speed results: change one and the summary follows
+    from robot.sweep import summarise
+
+    path = tmp_path / "3x" / "sarnn.json"
+    result = json.loads(path.read_text())
+    result["positions"]["C"]["success_rate"], result["positions"]["B"]["success_rate"] = 1.0, 0.5
+    path.write_text(json.dumps(result))
+    cell = summarise(tmp_path)["sarnn"][3.0]
+    assert (cell["all"], cell["taught"], cell["untaught"]) == (0.75, 1.0, 0.5)
+    assert "| sarnn | 0 (0 / 0) | 75 (100 / 50) |" in (tmp_path / "sweep.md").read_text()
+    assert (tmp_path / "success_vs_speed.png").stat().st_size > 1000

@@ -10,7 +10,7 @@ DEMO    := demo_out
 
 RT      := target/release/hsarnn-rt
 
-.PHONY: setup system demo test table1 clean
+.PHONY: setup system demo test models table1 clean
 
 setup: system $(VENV)/.built $(RT)
 
@@ -55,25 +55,36 @@ demo: setup
 	$(VENV)/bin/hsarnn eval --model models/hsarnnst.safetensors --speed 3 --trials 2 --out $(DEMO)/eval
 	$(VENV)/bin/hsarnn analyze --trajectories $(DEMO)/eval/trajectories --out $(DEMO)/analysis
 
-# The paper's Table 1 and Fig. 2 for the four models (README, "Table 1"): two demonstrations per taught
-# position, the four trainings side by side with one thread each (a little more throughput on 2 cores
-# than one after another), then each model at 3x speed, 10 trials per position. EPOCHS=800 is the
-# paper preset in full (about 9 hours here). Interrupted trainings resume.
-TABLE1  := runs/table1
+# The four shipped models (models/*.safetensors, records in models/*.json): the demonstrations, then the
+# four trainings side by side with one thread each (a little more throughput on 2 cores than one after
+# another), each ending with its best weights by closed-loop success copied to models/. EPOCHS is the
+# length of the run; an interrupted one resumes from its checkpoint (models/README.md: how to start from
+# the checkpoints kept in the repository).
+TRAIN   := runs/models
 MODELS  := sarnn hsarnn sarnnst hsarnnst
-EPOCHS  ?= 150
-table1: setup
-	@test -f $(TABLE1)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TABLE1)/data --per-position 2 --jitter 0.003
+EPOCHS  ?= 600
+RECIPE  := --preset paper --threads 1 --image-loss-share 0.25 --joint-noise 0.1 --window 50 --burn-in 10 \
+           --batch-size 4 --lr 3e-3 --eval-every 50 --eval-speeds 1 --eval-trials 2
+models: setup
+	@test -f $(TRAIN)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TRAIN)/data --jitter 0.003
 	pids=; for m in $(MODELS); do \
-	  OMP_NUM_THREADS=1 $(VENV)/bin/hsarnn train --model $$m --data $(TABLE1)/data --out $(TABLE1)/$$m \
-	    --preset paper --epochs $(EPOCHS) --threads 1 --resume > $(TABLE1)/$$m.log 2>&1 & pids="$$pids $$!"; \
-	done; for p in $$pids; do wait $$p || { tail -n 5 $(TABLE1)/*.log; exit 1; }; done
+	  OMP_NUM_THREADS=1 $(VENV)/bin/hsarnn train --model $$m --data $(TRAIN)/data --out $(TRAIN)/$$m \
+	    $(RECIPE) --epochs $(EPOCHS) --resume > $(TRAIN)/$$m.log 2>&1 & pids="$$pids $$!"; \
+	done; for p in $$pids; do wait $$p || { tail -n 5 $(TRAIN)/*.log; exit 1; }; done
+	for m in $(MODELS); do $(VENV)/bin/hsarnn ship $(TRAIN)/$$m --out models/$$m || exit 1; done
+
+# The paper's Table 1 and Fig. 2 from the shipped models: each at 3x with 10 trials per position (Table 1),
+# at 1x, 2x, 4x and 5x with SWEEP_TRIALS per position (success against speed), and the hand spread at 3x.
+TABLE1  := runs/table1
+SWEEP_TRIALS ?= 2
+table1: setup
 	for m in $(MODELS); do \
-	  $(VENV)/bin/hsarnn export $(TABLE1)/$$m/checkpoint --out $(TABLE1)/$$m.safetensors && \
-	  $(VENV)/bin/hsarnn eval --model $(TABLE1)/$$m.safetensors --speed 3 --trials 10 --out $(TABLE1)/eval || exit 1; \
+	  $(VENV)/bin/hsarnn eval --model models/$$m.safetensors --speed 3 --trials 10 --out $(TABLE1)/3x || exit 1; \
 	done
-	$(VENV)/bin/hsarnn analyze --trajectories $(TABLE1)/eval/trajectories --out $(TABLE1)/analysis
-	cat $(TABLE1)/eval/table.md $(TABLE1)/analysis/spread.md
+	$(VENV)/bin/hsarnn sweep $(foreach m,$(MODELS),models/$(m).safetensors) --speeds 1,2,4,5 \
+	  --trials $(SWEEP_TRIALS) --out $(TABLE1)
+	$(VENV)/bin/hsarnn analyze --trajectories $(TABLE1)/3x/trajectories --out $(TABLE1)/analysis
+	cat $(TABLE1)/3x/table.md $(TABLE1)/sweep.md $(TABLE1)/analysis/spread.md
 
 clean:
 	rm -rf $(VENV) target $(DEMO)

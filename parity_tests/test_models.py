@@ -1,6 +1,8 @@
 """The Rust engine against the PyTorch reference, model by model: one step,
 and a 400-step closed-loop rollout in which each side feeds back its own predictions."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -22,9 +24,17 @@ def data():
     return synthetic_dataset(sequences=2, steps=STEPS, image_size=64, joint_dim=8, seed=11)
 
 
-@pytest.fixture(scope="module", params=[(n, w) for n in MODEL_NAMES for w in ("random", "trained")], ids=lambda p: f"{p[0]}-{p[1]}")
+SHIPPED = Path(__file__).resolve().parents[1] / "models"  # the trained models in the repository (models/README.md)
+
+
+@pytest.fixture(scope="module", params=[(n, w) for n in MODEL_NAMES for w in ("random", "trained", "shipped")],
+                ids=lambda p: f"{p[0]}-{p[1]}")
 def artifact(request, data, tmp_path_factory):
     name, weights = request.param
+    if weights == "shipped":
+        path = SHIPPED / f"{name}.safetensors"
+        assert path.is_file(), f"{path}: the shipped {name} is missing"
+        return name, weights, path
     tmp = tmp_path_factory.mktemp(f"{name}-{weights}")
     if weights == "random":
         torch.manual_seed(MODEL_NAMES.index(name))

@@ -112,6 +112,12 @@ class TrainConfig:
     # model trained only on recorded joints drifts away once its own errors come back (0: teacher forcing, EIPL).
     feedback: float = 0.0
     feedback_ramp_epochs: int = 0
+    # From epoch `freeze_vision_after` on (0: never), the image encoders and decoder are frozen and only the
+    # recurrent core and the heads train, on the attention points of `cache_copies` augmented copies of every
+    # sequence, encoded once: a window update then costs the core alone, tens of times less, and the joints
+    # (what the closed loop needs) get that many more updates. The image loss is not taken while frozen.
+    freeze_vision_after: int = 0
+    cache_copies: int = 8
     # "eipl": xavier-uniform conv, conv-transpose and linear weights, zero biases, LSTM input weights xavier and
     # recurrent weights orthogonal; "torch": PyTorch's defaults
     init: Literal["eipl", "torch"] = "eipl"
@@ -144,6 +150,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.init: unknown initialisation {self.init!r}")
         if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0:
             raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp)")
+        if self.freeze_vision_after < 0 or self.cache_copies < 1:
+            raise ValueError("TrainConfig: freeze_vision_after must be non-negative and cache_copies positive")
         if self.window < 0 or self.window == 1 or self.burn_in < 0:
             raise ValueError(f"TrainConfig: window must be 0 (whole sequences) or at least 2, burn_in non-negative; "
                              f"got window {self.window}, burn_in {self.burn_in}")

@@ -115,7 +115,17 @@ class DPLModel(nn.Module):
         enc_points = self.encode_points(frames).reshape(n, t, -1)
         decoded = images if image_steps is None else images[:, image_steps]
         features = self.encode_features(decoded.flatten(0, 1))
-        # The core and the heads stay float32 under autocast: the joints are the output, and bf16 keeps three digits.
+        joint_out, dec, _ = self.run_core(enc_points, joints, state, feedback)
+        dec_decoded = dec if image_steps is None else dec[:, image_steps]
+        pred_images = self.decode_image(dec_decoded.flatten(0, 1), features).reshape(decoded.shape)
+        return SequenceOutput(joint_out, self.decode_joints(joint_out), enc_points, dec, pred_images, image_steps)
+
+    def run_core(self, enc_points: torch.Tensor, joints: torch.Tensor, state: State | None = None, feedback: float = 0.0,
+                 heads: bool = True) -> tuple[torch.Tensor | None, torch.Tensor | None, State]:
+        """The recurrent core over encoded points (N, T, 2k) and joints (N, T, D): (joint head output, predicted
+        points, final state), the heads batched over time; `heads=False` returns the state only (burn-in).
+        The core and the heads stay float32 under autocast: the joints are the output, and bf16 keeps three digits."""
+        n, t = joints.shape[:2]
         with torch.autocast(joints.device.type, enabled=False):
             joints = at_least_float32(joints)
             if state is None:
@@ -132,24 +142,16 @@ class DPLModel(nn.Module):
                         with torch.no_grad():
                             guess = self.decode_joints(self.heads(hp, hj)[0])
                         x = torch.lerp(x, guess, feedback)
-            # Without feedback the heads feed nothing back, so they run batched over time.
+            if not heads:
+                return None, None, state
             joint_out, dec = self.heads(torch.stack(points_hidden, dim=1), torch.stack(joints_hidden, dim=1))
-        dec_decoded = dec if image_steps is None else dec[:, image_steps]
-        pred_images = self.decode_image(dec_decoded.flatten(0, 1), features).reshape(decoded.shape)
-        return SequenceOutput(joint_out, self.decode_joints(joint_out), enc_points, dec, pred_images, image_steps)
+        return joint_out, dec, state
 
     def warm_state(self, images: torch.Tensor, joints: torch.Tensor, state: State | None = None) -> State:
         """The core's state after teacher forcing over images (N, T, 3, H, W) and joints (N, T, D); no heads run.
         Training on windows of a sequence starts each window from this state over the steps before it (burn-in)."""
         n, t = joints.shape[:2]
-        enc_points = self.encode_points(images.flatten(0, 1)).reshape(n, t, -1)
-        with torch.autocast(joints.device.type, enabled=False):
-            joints = at_least_float32(joints)
-            if state is None:
-                state = self.initial_state(n, joints)
-            for i in range(t):
-                _, _, state = self.core(enc_points[:, i].to(joints.dtype), joints[:, i], state)
-        return state
+        return self.run_core(self.encode_points(images.flatten(0, 1)).reshape(n, t, -1), joints, state, heads=False)[2]
 
     def step(self, image: torch.Tensor, joints: torch.Tensor, state: State | None = None, with_image: bool = True) -> StepOutput:
         """One closed-loop step: image (N, 3, H, W) in [0,1], joints (N, D) normalised.

@@ -64,12 +64,33 @@ def sequence_losses(model: DPLModel, out: SequenceOutput, images: torch.Tensor, 
         image = F.mse_loss(out.images[:, :-1].float(), images[:, 1:])
     else:
         image = F.mse_loss(out.images.float(), images[:, out.image_steps + 1])
+    return {"image_loss": image, **core_losses(model, out.joint_out, out.dec_points, out.enc_points, joints)}
+
+
+def core_losses(model: DPLModel, joint_out: torch.Tensor, dec_points: torch.Tensor, enc_points: torch.Tensor,
+                joints: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The joint loss (MSE, or the ST KL) and the point loss of the core's outputs t against targets t + 1."""
     if model.softmax_transform is not None:
-        joint = model.softmax_transform.loss(out.joint_out[:, :-1], joints[:, 1:])
+        joint = model.softmax_transform.loss(joint_out[:, :-1], joints[:, 1:])
     else:
-        joint = F.mse_loss(out.joint_out[:, :-1].float(), joints[:, 1:])
-    point = F.mse_loss(out.dec_points[:, :-1].float(), out.enc_points[:, 1:].float())
-    return {"image_loss": image, "joint_loss": joint, "point_loss": point}
+        joint = F.mse_loss(joint_out[:, :-1].float(), joints[:, 1:])
+    point = F.mse_loss(dec_points[:, :-1].float(), enc_points[:, 1:].float())
+    return {"joint_loss": joint, "point_loss": point}
+
+
+def point_cache(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, cfg: TrainConfig, device: str) -> torch.Tensor:
+    """(cache_copies, N, T, 2k): the attention points of augmented copies of every sequence, each copy's
+    augmentation drawn from its own seeded generator, so a resumed run encodes the same copies."""
+    copies = []
+    with torch.no_grad():
+        for copy in range(cfg.cache_copies):
+            gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 - 1 - copy)
+            augmented, _ = augment(images, joints, cfg, gen)
+            n, t = augmented.shape[:2]
+            frames = augmented.flatten(0, 1)
+            points = torch.cat([model.encode_points(chunk.to(device)) for chunk in frames.split(400)])
+            copies.append(points.reshape(n, t, -1))
+    return torch.stack(copies)
 
 
 def weighted_loss(parts: dict[str, torch.Tensor], cfg: TrainConfig, ramp: float) -> torch.Tensor:
@@ -264,6 +285,10 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         defaults = dataclasses.asdict(TrainConfig())
         saved = {k: ckpt["train_config"].get(k, defaults[k]) for k in defaults if k != "epochs"}
         wanted = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "epochs"}
+        # freezing that starts at or after the checkpoint's epoch (or never) left the run so far the same
+        if all(c["freeze_vision_after"] in (0,) or c["freeze_vision_after"] >= ckpt["epoch"] for c in (saved, wanted)):
+            for key in ("freeze_vision_after", "cache_copies"):
+                saved[key] = wanted[key]
         if saved != wanted:
             diff = sorted(k for k in wanted if saved.get(k) != wanted[k])
             raise CheckpointError(f"{run.checkpoint}: training config differs in {diff}; refusing to resume")
@@ -297,6 +322,9 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                       "model": model.state_dict(), "optimizer": optimizer.state_dict(), "best": best}, run.checkpoint)
         plot_loss_curve(run.metrics, run.loss_curve)
 
+    if cfg.freeze_vision_after and world > 1:
+        raise ValueError("TrainConfig.freeze_vision_after: not supported with several processes")
+    cache = None  # the frozen encoder's points (point_cache), made when freezing starts
     bar = tqdm(range(start_epoch, cfg.epochs), initial=start_epoch, total=cfg.epochs, desc=model_config.name,
                disable=not progress or rank != 0, unit="epoch", dynamic_ncols=True)
     losses: dict[str, float] = {}
@@ -313,27 +341,42 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
         pieces = [pieces[k] for k in torch.randperm(len(pieces), generator=gen)] if cfg.window else pieces
         batches = [pieces[i:i + cfg.batch_size] for i in range(0, len(pieces), cfg.batch_size)]
+        frozen = 0 < cfg.freeze_vision_after <= epoch
+        if frozen and cache is None:
+            cache = point_cache(model, images_all, joints_all, cfg, device)
         frames = 0
         for batch in batches:
             warm = min(min(start for _, start in batch), cfg.burn_in)
             sequences = torch.tensor([i for i, _ in batch])
             span = torch.stack([torch.arange(start - warm, start + length) for _, start in batch])
-            images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
-            x_images, x_joints = (x.to(device) for x in augment(images, joints, cfg, gen))
-            images, joints = images[:, warm:].to(device), joints[:, warm:].to(device)
-            frames += len(batch) * length
-            image_steps = None
-            if cfg.image_loss_share < 1.0:  # the steps whose next image enters the loss, drawn afresh per batch
-                count = max(1, round(cfg.image_loss_share * (length - 1)))
-                image_steps = torch.randperm(length - 1, generator=gen)[:count].sort().values.to(device)
-            with torch.autocast(device_type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+            if frozen:
+                copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
+                points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
+                x_joints = (joints + cfg.joint_noise_std * torch.randn(joints.shape, generator=gen)).to(device)
+                points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
                 if warm:
                     with torch.no_grad():
-                        state = model.warm_state(x_images[:, :warm], x_joints[:, :warm])
-                out = train_model(x_images[:, warm:], x_joints[:, warm:], state=state, image_steps=image_steps,
-                                  feedback=feedback)
-            parts = sequence_losses(model, out, images, joints)
+                        state = model.run_core(points[:, :warm], x_joints[:, :warm], heads=False)[2]
+                joint_out, dec_points, _ = model.run_core(points[:, warm:], x_joints[:, warm:], state, feedback)
+                parts = {"image_loss": torch.zeros(()), **core_losses(model, joint_out, dec_points, points[:, warm:], joints)}
+            else:
+                images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
+                x_images, x_joints = (x.to(device) for x in augment(images, joints, cfg, gen))
+                images, joints = images[:, warm:].to(device), joints[:, warm:].to(device)
+                image_steps = None
+                if cfg.image_loss_share < 1.0:  # the steps whose next image enters the loss, drawn afresh per batch
+                    count = max(1, round(cfg.image_loss_share * (length - 1)))
+                    image_steps = torch.randperm(length - 1, generator=gen)[:count].sort().values.to(device)
+                with torch.autocast(device_type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+                    state = None
+                    if warm:
+                        with torch.no_grad():
+                            state = model.warm_state(x_images[:, :warm], x_joints[:, :warm])
+                    out = train_model(x_images[:, warm:], x_joints[:, warm:], state=state, image_steps=image_steps,
+                                      feedback=feedback)
+                parts = sequence_losses(model, out, images, joints)
+            frames += len(batch) * length
             loss = weighted_loss(parts, cfg, ramp)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -359,7 +402,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 os.replace(run.latest, run.best)
         if rank == 0:
             with run.metrics.open("a") as fh:
-                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": feedback, "seconds": elapsed,
+                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": feedback, "vision_frozen": frozen, "seconds": elapsed,
                                      "frames_per_second": frames / elapsed,
                                      **{f"closed_loop_{k}": v for k, v in evaluated.items()}}) + "\n")
         bar.set_postfix(loss=f"{sums['loss']:.4g}", joint=f"{sums['joint_loss']:.3g}", img=f"{sums['image_loss']:.3g}",

@@ -31,7 +31,8 @@ def _train(args: argparse.Namespace) -> None:
     config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
-                 lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp)
+                 lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp,
+                 freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies)
     check = None
     if args.eval_every:
         from reference.train import ClosedLoopCheck
@@ -258,6 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window", type=int, help="train on windows of this many steps (0: whole sequences, as EIPL)")
     p.add_argument("--burn-in", type=int, help="steps run without gradients before a window to warm its state")
     p.add_argument("--batch-size", type=int, help="sequences (or windows) per optimiser step")
+    p.add_argument("--freeze-vision-after", type=int, help="from this epoch on, train only the core and heads on "
+                   "cached attention points of augmented copies (0: never); may be set on --resume at or after the "
+                   "checkpoint's epoch")
+    p.add_argument("--cache-copies", type=int, help="augmented copies of each sequence encoded for the frozen phase")
     p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
     p.add_argument("--feedback", type=float, help="share of the model's own prediction in the joint input (0: teacher "
                    "forcing, as EIPL; 1: the closed loop's)")

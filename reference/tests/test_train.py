@@ -234,3 +234,33 @@ def test_windowed_training_learns_and_resumes_exactly(tiny_data, tmp_path):
     resumed = train(_config("sarnn"), tiny_data, tmp_path / "run", windowed, resume=True, progress=False)
     assert resumed.epochs_run == 30
     _assert_same_weights(_weights(full.model), _weights(resumed.model))
+
+
+@pytest.mark.parametrize("name", ["sarnn", "hsarnnst"])
+def test_frozen_vision_trains_only_the_core_and_resumes_exactly(name, tiny_data, tmp_path):
+    """After `freeze_vision_after` epochs the encoders and decoder keep their weights while the core and heads
+    go on learning; a run that switches freezing on when resumed at that epoch equals one configured so from
+    the start, bit for bit."""
+    base = TrainConfig(**{**OVERFIT.__dict__, "epochs": 10, "window": 6, "burn_in": 3, "batch_size": 2,
+                          "checkpoint_every": 5, "joint_noise_std": 0.02, "cache_copies": 2})
+    frozen = TrainConfig(**{**base.__dict__, "epochs": 30, "freeze_vision_after": 10})
+    losses = []
+    full = train(_config(name), tiny_data, tmp_path / "full", frozen, progress=False,
+                 on_epoch_end=lambda epoch, l: losses.append(l["joint_loss"]))
+    at_freeze = train(_config(name), tiny_data, tmp_path / "run", base, progress=False)
+    resumed = train(_config(name), tiny_data, tmp_path / "run", frozen, resume=True, progress=False)
+    _assert_same_weights(_weights(full.model), _weights(resumed.model))
+    before, after = _weights(at_freeze.model), _weights(full.model)
+    vision = [k for k in before if k.startswith(("pos_encoder", "im_encoder", "decoder_image"))]
+    assert vision and all(torch.equal(before[k], after[k]) for k in vision)
+    assert not torch.equal(before["joint_head.0.weight"], after["joint_head.0.weight"])
+    assert losses[-1] < losses[9], f"joint loss {losses[9]:.4g} at the freeze -> {losses[-1]:.4g}"
+    rows = [json.loads(line) for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
+    assert [r["vision_frozen"] for r in rows] == [False] * 10 + [True] * 20
+
+
+def test_freezing_cannot_be_moved_before_the_checkpoint(tiny_data, tmp_path):
+    train(_config("sarnn"), tiny_data, tmp_path, SHORT, progress=False)
+    with pytest.raises(CheckpointError, match="freeze_vision_after"):
+        train(_config("sarnn"), tiny_data, tmp_path, TrainConfig(**{**SHORT.__dict__, "epochs": 8, "freeze_vision_after": 3}),
+              resume=True, progress=False)

@@ -62,20 +62,38 @@ def training_record(run_dir: str | os.PathLike) -> dict:
             "closed_loop_checks": checks, "sessions": sessions}
 
 
+WEIGHTS = ("best", "latest", "checkpoint")
+
+
 def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "best") -> tuple[Path, Path]:
-    """RUN_DIR/{weights}.safetensors -> OUT.safetensors, and its record -> OUT.json."""
+    """A run's weights -> OUT.safetensors, and its record -> OUT.json. `weights`: "best" (the best closed-loop
+    check's, RUN_DIR/best.safetensors), "latest" (the last check's) or "checkpoint" (the last checkpoint's)."""
+    from .train import load_checkpoint
+
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights: {weights!r} is none of {WEIGHTS}")
     root, out = Path(run_dir), Path(out)
-    source = root / f"{weights}.safetensors"
-    if not source.is_file():
-        raise FileNotFoundError(f"{source}: missing (weights are written by the closed-loop checks, --eval-every)")
+    ckpt = load_checkpoint(root / "checkpoint")
     record = training_record(root)
     record["weights"] = weights
-    if weights == "best":
-        from .train import load_checkpoint
-
-        record["weights_epoch"] = (load_checkpoint(root / "checkpoint").get("best") or {}).get("epoch")
+    record["weights_epoch"] = {"best": (ckpt.get("best") or {}).get("epoch"), "checkpoint": ckpt["epoch"],
+                               "latest": max((c["epoch"] for c in record["closed_loop_checks"]), default=None)}[weights]
     out.parent.mkdir(parents=True, exist_ok=True)
     artifact, record_path = out.with_suffix(".safetensors"), out.with_suffix(".json")
-    shutil.copyfile(source, artifact)
+    if weights == "checkpoint":
+        import numpy as np
+
+        from .artifact import save_artifact
+        from .config import ModelConfig
+        from .model import DPLModel
+
+        model = DPLModel(ModelConfig.from_dict(ckpt["model_config"]))
+        model.load_state_dict(ckpt["model"])
+        save_artifact(model, np.asarray(ckpt["joint_bounds"], dtype=np.float32), artifact)
+    else:
+        source = root / f"{weights}.safetensors"
+        if not source.is_file():
+            raise FileNotFoundError(f"{source}: missing (weights are written by the closed-loop checks, --eval-every)")
+        shutil.copyfile(source, artifact)
     record_path.write_text(json.dumps(record, indent=1) + "\n")
     return artifact, record_path

@@ -276,11 +276,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-trials", type=int, default=2, help="seeded trials per position and speed in the check")
     p.set_defaults(func=_train)
 
-    p = sub.add_parser("ship", help="copy a run's best (or latest) weights to OUT.safetensors with its training "
-                       "record OUT.json")
+    p = sub.add_parser("ship", help="a run's best (or latest, or last checkpoint's) weights as OUT.safetensors, "
+                       "with its training record OUT.json")
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", required=True, type=Path, help="e.g. models/sarnn (writes .safetensors and .json)")
-    p.add_argument("--weights", default="best", choices=("best", "latest"))
+    p.add_argument("--weights", default="best", choices=("best", "latest", "checkpoint"),
+                   help="the best closed-loop check's, the last check's, or the last checkpoint's")
     p.set_defaults(func=_ship)
 
     p = sub.add_parser("export", help="write the single-file .safetensors artifact of a checkpoint")

@@ -150,6 +150,9 @@ def test_closed_loop_check_keeps_the_best_weights_and_resumes_with_them(tiny_dat
     assert record["train_config"]["epochs"] == 8 and record["data_shape"] == list(tiny_data.shape)
     assert set(record["final_losses"]) == {"image_loss", "joint_loss", "point_loss", "loss"}
     assert record["training_seconds"] > 0
+    artifact, record_path = ship(tmp_path, tmp_path / "shipped" / "last", weights="checkpoint")
+    _assert_same_weights(load_artifact(artifact).model.state_dict(), load_checkpoint(tmp_path)["model"])
+    assert json.loads(record_path.read_text())["weights_epoch"] == 8
 
 
 def test_closed_loop_check_must_report_success(tiny_data, tmp_path):

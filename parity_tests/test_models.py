@@ -79,7 +79,9 @@ def test_steps_match(artifact, data, dtype, record):
         key = "joints_normalized" if quantity == "joints" else quantity
         record("model step", f"{name} ({weights})", dtype, quantity, assert_close(actual[key], exp, tol, f"{name} {quantity}"), tol)
     for i, (a, e) in enumerate(zip(rust.state, state)):
-        tol = 1e-10 if dtype == "f64" else 1e-5
+        # f32: the state integrates the encoded points, which the 1e-4 softmax leaves within 1e-4; a trained
+        # cell state grows past 1, so the bound is relative to its scale (f64 still proves the arithmetic equal)
+        tol = 1e-10 if dtype == "f64" else 1e-4 * max(1.0, float(np.abs(e[0].numpy()).max()))
         assert_close(a, e[0].numpy(), tol, f"{name} state[{i}]")
     if name.endswith("st"):
         logits = expected.joint_distribution[0].log().numpy()  # compare as log-probabilities: logits up to a constant

@@ -35,6 +35,14 @@ class Artifact:
     format_version: int
 
 
+def export_checkpoint(ckpt: dict, path: str | os.PathLike) -> DPLModel:
+    """Writes the artifact of a training checkpoint (reference.train.load_checkpoint) and returns its model."""
+    model = DPLModel(ModelConfig.from_dict(ckpt["model_config"]))
+    model.load_state_dict(ckpt["model"])
+    save_artifact(model, np.asarray(ckpt["joint_bounds"], dtype=np.float32), path)
+    return model
+
+
 def save_artifact(model: DPLModel, joint_bounds: np.ndarray, path: str | os.PathLike) -> None:
     bounds = np.asarray(joint_bounds, dtype=np.float32)
     if bounds.shape != (2, model.config.joint_dim):

@@ -80,4 +80,9 @@ def augment(images: torch.Tensor, joints: torch.Tensor, cfg: TrainConfig,
     gray = grayscale(out)
     out = (gray + (out - gray) * factor(cfg.saturation)).clamp(0.0, 1.0)
     out = out + cfg.image_noise_std * torch.randn(out.shape, generator=gen)
-    return out, joints + cfg.joint_noise_std * torch.randn(joints.shape, generator=gen)
+    return out, noisy_joints(joints, cfg, gen)
+
+
+def noisy_joints(joints: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """The joint input's Gaussian noise, one draw per element, on the [0, 1] scale."""
+    return joints + cfg.joint_noise_std * torch.randn(joints.shape, generator=gen)

@@ -81,15 +81,9 @@ def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "bes
     out.parent.mkdir(parents=True, exist_ok=True)
     artifact, record_path = out.with_suffix(".safetensors"), out.with_suffix(".json")
     if weights == "checkpoint":
-        import numpy as np
+        from .artifact import export_checkpoint
 
-        from .artifact import save_artifact
-        from .config import ModelConfig
-        from .model import DPLModel
-
-        model = DPLModel(ModelConfig.from_dict(ckpt["model_config"]))
-        model.load_state_dict(ckpt["model"])
-        save_artifact(model, np.asarray(ckpt["joint_bounds"], dtype=np.float32), artifact)
+        export_checkpoint(ckpt, artifact)
     else:
         source = root / f"{weights}.safetensors"
         if not source.is_file():

@@ -24,7 +24,7 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from .augment import augment
+from .augment import augment, noisy_joints
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .model import DPLModel, SequenceOutput, eipl_init
@@ -286,7 +286,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         saved = {k: ckpt["train_config"].get(k, defaults[k]) for k in defaults if k != "epochs"}
         wanted = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "epochs"}
         # freezing that starts at or after the checkpoint's epoch (or never) left the run so far the same
-        if all(c["freeze_vision_after"] in (0,) or c["freeze_vision_after"] >= ckpt["epoch"] for c in (saved, wanted)):
+        if all(c["freeze_vision_after"] == 0 or c["freeze_vision_after"] >= ckpt["epoch"] for c in (saved, wanted)):
             for key in ("freeze_vision_after", "cache_copies"):
                 saved[key] = wanted[key]
         if saved != wanted:
@@ -352,7 +352,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             if frozen:
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
-                x_joints = (joints + cfg.joint_noise_std * torch.randn(joints.shape, generator=gen)).to(device)
+                x_joints = noisy_joints(joints, cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
                 if warm:
@@ -402,7 +402,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 os.replace(run.latest, run.best)
         if rank == 0:
             with run.metrics.open("a") as fh:
-                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": feedback, "vision_frozen": frozen, "seconds": elapsed,
+                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": feedback,
+                                     "vision_frozen": frozen, "seconds": elapsed,
                                      "frames_per_second": frames / elapsed,
                                      **{f"closed_loop_{k}": v for k, v in evaluated.items()}}) + "\n")
         bar.set_postfix(loss=f"{sums['loss']:.4g}", joint=f"{sums['joint_loss']:.3g}", img=f"{sums['image_loss']:.3g}",

@@ -10,7 +10,7 @@ import os
 import sys
 from pathlib import Path
 
-from reference.config import MODEL_NAMES, PRESETS, ModelConfig, named_config, preset
+from reference.config import MODEL_NAMES, PRESETS, named_config, preset
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -100,17 +100,12 @@ def _warn_if_recorded_on_another_arm(meta: dict, path: Path) -> None:
 
 
 def _export(args: argparse.Namespace) -> None:
-    import numpy as np
-
-    from reference.artifact import save_artifact
-    from reference.model import DPLModel
+    from reference.artifact import export_checkpoint
     from reference.onnx_export import export_onnx
     from reference.train import load_checkpoint
 
     ckpt = load_checkpoint(args.checkpoint)
-    model = DPLModel(ModelConfig.from_dict(ckpt["model_config"]))
-    model.load_state_dict(ckpt["model"])
-    save_artifact(model, np.asarray(ckpt["joint_bounds"], dtype=np.float32), args.out)
+    model = export_checkpoint(ckpt, args.out)
     print(f"wrote {args.out} ({model.config.name}, epoch {ckpt['epoch']})")
     if args.onnx:
         export_onnx(model, args.onnx, with_image=True)

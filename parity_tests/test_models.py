@@ -142,7 +142,37 @@ def test_raw_units_and_uint8_frames_match_the_reference(data, tmp_path, record):
     with torch.no_grad():
         expected = model.step(data.image_tensor()[0, 7:8], data.joint_tensor()[0, 7:8], with_image=False)
     lo, hi = data.joint_bounds
-    expected_raw = expected.joints[0].numpy() * (hi - lo) + lo
+    # the engine clamps commands into the bounds (the live-input rule); the reference's prediction is unclamped
+    expected_raw = np.clip(expected.joints[0].numpy() * (hi - lo) + lo, lo, hi)
     err = assert_close(out["joints"], expected_raw, 1e-5 * float(np.abs(expected_raw).max()), "raw joints")
     record("model step", "hsarnnst (uint8, raw units)", "f32", "joints", err, 1e-5)
     assert max_error(out["enc_points"], expected.enc_points[0].numpy()) <= 1e-4
+
+
+def test_bad_live_values_are_refused_and_the_next_step_matches_the_reference(data, tmp_path):
+    """A NaN or infinite joint or pixel raises and leaves the state as it was; the reference, which never saw
+    the refused steps, then agrees with the engine; the refusals and clamps are counted."""
+    torch.manual_seed(5)
+    model = DPLModel(named_config("hsarnn")).eval()
+    save_artifact(model, data.joint_bounds, tmp_path / "m.safetensors")
+    rust = hsarnn.Model(str(tmp_path / "m.safetensors"))
+    images, joints = data.image_tensor()[0], data.joint_tensor()[0]
+    state, outside = None, 0
+    for t in range(4):
+        if t == 2:
+            bad_joints = joints[t].numpy().copy()
+            bad_joints[3] = np.nan
+            with pytest.raises(ValueError, match="joints: value 3 is not finite"):
+                rust.step(images[t].numpy(), bad_joints, normalized=True)
+            bad_image = images[t].numpy().copy()
+            bad_image[1, 5, 5] = np.inf
+            with pytest.raises(ValueError, match=f"image: value {64 * 64 + 5 * 64 + 5} is not finite"):
+                rust.step(bad_image, joints[t].numpy(), normalized=True)
+        out = rust.step(images[t].numpy(), joints[t].numpy(), normalized=True)
+        with torch.no_grad():
+            expected = model.step(images[t:t + 1], joints[t:t + 1], state)
+        state = expected.state
+        predicted = expected.joints[0].numpy()
+        assert max_error(out["joints_normalized"], predicted) <= 1e-5
+        outside += int(((predicted < 0) | (predicted > 1)).sum())
+    assert rust.counts == {"refused_steps": 2, "clamped_joints": outside}

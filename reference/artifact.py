@@ -96,8 +96,9 @@ def load_artifact(path: str | os.PathLike) -> Artifact:
         except (json.JSONDecodeError, TypeError, ValueError) as err:
             raise ArtifactError(f"{path}: metadata field config is invalid ({err})") from err
         bounds = _parse_bounds(meta["joint_bounds"], config.joint_dim, path)
-        model = DPLModel(config)
-        expected = model.state_dict()
+        # shapes first, on the meta device: nothing is allocated until the file is known to hold every tensor
+        with torch.device("meta"):
+            expected = DPLModel(config).state_dict()
         present = set(f.keys())
         for name, ref in expected.items():
             if name not in present:
@@ -115,6 +116,13 @@ def load_artifact(path: str | os.PathLike) -> Artifact:
             state = {name: f.get_tensor(name) for name in expected}
         except Exception as err:  # a truncated data section surfaces only when reading
             raise ArtifactError(f"{path}: tensor data unreadable ({err})") from err
+    for name, tensor in state.items():
+        bad = (~torch.isfinite(tensor)).flatten().nonzero()
+        if len(bad):
+            index = int(bad[0])
+            raise ArtifactError(f"{path}: tensor {name} holds a non-finite value ({tensor.flatten()[index].item()}) "
+                                f"at flat index {index}")
+    model = DPLModel(config)
     model.load_state_dict(state)
     model.eval()
     return Artifact(model, bounds, version)

@@ -4,10 +4,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
 MODEL_NAMES = ("sarnn", "hsarnn", "sarnnst", "hsarnnst")
+
+# Upper bounds on a model config, checked before anything is allocated, so that an artifact that
+# asks for too much is refused by name instead of exhausting memory. The Rust engine checks the same
+# (src/config.rs, `limits`); they sit far above the paper's sizes (64x64, 8 joints, 5 points, 50, 2000).
+LIMITS = {"image_side": 512, "joint_dim": 64, "k_points": 64, "hidden_dim": 4096, "modality_dim": 4096,
+          "union_dim": 4096, "st_bins": 100_000, "values": 1 << 28}  # values: any one tensor or buffer
 
 
 @dataclass(frozen=True)
@@ -50,9 +57,32 @@ class ModelConfig:
         h, w = self.image_size
         if h < 7 or w < 7:
             raise ValueError(f"ModelConfig.image_size: {self.image_size} is below 7x7, the three 3x3 convs need more")
+        if max(h, w) > LIMITS["image_side"]:
+            raise ValueError(f"ModelConfig.image_size: {self.image_size} is above the bound {LIMITS['image_side']} per side")
         for name in ("joint_dim", "k_points", "hidden_dim", "modality_dim", "union_dim", "st_bins"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"ModelConfig.{name} must be positive, got {getattr(self, name)}")
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"ModelConfig.{name} must be a positive integer, got {value!r}")
+            if value > LIMITS[name]:
+                raise ValueError(f"ModelConfig.{name}: {value} is above the bound {LIMITS[name]}")
+        for name, strictly in (("temperature", True), ("heatmap_size", True), ("st_sigma", True),
+                               ("st_margin", False), ("leaky_slope", False)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and (value > 0 if strictly else value >= 0)):
+                raise ValueError(f"ModelConfig.{name} must be finite and {'positive' if strictly else 'not negative'}, got {value!r}")
+        for what, values in self._largest_buffers().items():
+            if values > LIMITS["values"]:
+                raise ValueError(f"ModelConfig: {what} would hold {values} values, above the bound {LIMITS['values']}")
+
+    def _largest_buffers(self) -> dict[str, int]:
+        """The largest tensors and engine buffers this config implies, as src/config.rs computes them."""
+        h, w = self.image_size
+        k, d = self.k_points, self.joint_dim
+        features = self.hidden_dim if self.core == "lstm" else self.modality_dim
+        joint_out = d * self.st_bins if self.joint_head == "softmax" else d
+        widest = max(self.hidden_dim, self.modality_dim, self.union_dim)
+        return {"joint_head.0.weight": joint_out * features, "an LSTM weight": 4 * widest * max(widest, 2 * k + d),
+                "the conv scratch": max(k, 32) * 9 * (h + 4) * (w + 4), "the image buffer": 3 * h * w}
 
     @property
     def feature_size(self) -> tuple[int, int]:

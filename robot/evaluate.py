@@ -63,7 +63,9 @@ class TorchPolicy:
             normalized = torch.from_numpy(normalize_joints(joints, self.bounds)).float()[None]
             out = self.model.step(frame, normalized, self.state, with_image=False)
         self.state = out.state
-        return denormalize_joints(out.joints[0].double().numpy(), self.bounds), out.enc_points[0].numpy()
+        # commands stay within the joint bounds, as the Rust engine clamps them
+        command = np.clip(denormalize_joints(out.joints[0].double().numpy(), self.bounds), self.bounds[0], self.bounds[1])
+        return command, out.enc_points[0].numpy()
 
 
 class RustPolicy:

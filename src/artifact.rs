@@ -68,13 +68,6 @@ pub fn expected_tensors(config: &ModelConfig) -> Vec<(String, Vec<usize>)> {
     out
 }
 
-fn f32_values<T: Scalar>(bytes: &[u8]) -> Vec<T> {
-    bytes
-        .chunks_exact(4)
-        .map(|b| T::from_f32(f32::from_le_bytes([b[0], b[1], b[2], b[3]])))
-        .collect()
-}
-
 impl<T: Scalar> Artifact<T> {
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ArtifactError> {
         let path = path.as_ref();
@@ -126,7 +119,11 @@ impl<T: Scalar> Artifact<T> {
                     expected: shape.clone(),
                 });
             }
-            loaded.insert(name.clone(), f32_values(view.data()));
+            let values: Vec<f32> = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+            if let Some((index, value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(ArtifactError::NonFinite { path: p(), tensor: name.clone(), index, value: *value });
+            }
+            loaded.insert(name.clone(), values.into_iter().map(T::from_f32).collect());
         }
         let mut names = tensors.names();
         names.sort();

@@ -20,14 +20,21 @@ pub enum ArtifactError {
     Dtype { path: String, tensor: String, found: String },
     #[error("{path}: tensor {tensor} has shape {found:?}, config implies {expected:?}")]
     Shape { path: String, tensor: String, found: Vec<usize>, expected: Vec<usize> },
+    #[error("{path}: tensor {tensor} holds a non-finite value ({value}) at flat index {index}")]
+    NonFinite { path: String, tensor: String, index: usize, value: f32 },
     #[error("{path}: tensor {tensor} is not part of a {model} model")]
     UnexpectedTensor { path: String, tensor: String, model: String },
 }
 
+/// A step the engine refused; its recurrent state is as before the step.
 #[derive(Debug, Error, PartialEq)]
 pub enum StepError {
     #[error("{what}: expected {expected} values, got {found}")]
     Length { what: &'static str, expected: usize, found: usize },
+    #[error("{what}: value {index} is not finite")]
+    NonFiniteInput { what: &'static str, index: usize },
+    #[error("{what}: the model's output is not finite at {index} (weights or inputs too large for the float type)")]
+    NonFiniteOutput { what: &'static str, index: usize },
 }
 
 /// A URDF that cannot be used, or a frame or joint it does not have; `source`

@@ -21,7 +21,7 @@ pub mod scalar;
 pub use artifact::Artifact;
 pub use config::ModelConfig;
 pub use error::{ArtifactError, KinematicsError, StepError};
-pub use model::{Engine, Image, Mode, Model, StepOutput};
+pub use model::{Engine, Image, Mode, Model, SafetyCounts, StepOutput};
 pub use scalar::Scalar;
 
 /// Version of the `.safetensors` model artifact layout this crate reads.

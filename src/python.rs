@@ -427,6 +427,18 @@ mod hsarnn {
             }
         }
 
+        /// What the live-input rule did since loading: refused_steps (non-finite input or output,
+        /// the step raised and the state stayed as before) and clamped_joints (commands clamped into
+        /// the joint bounds, one per joint and step).
+        #[getter]
+        fn counts(&self) -> std::collections::HashMap<&'static str, u64> {
+            let c = match &self.engine {
+                AnyEngine::F32(e) => e.counts(),
+                AnyEngine::F64(e) => e.counts(),
+            };
+            [("refused_steps", c.refused_steps), ("clamped_joints", c.clamped_joints)].into_iter().collect()
+        }
+
         #[getter]
         fn name(&self) -> String {
             match &self.engine {

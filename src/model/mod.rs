@@ -191,12 +191,32 @@ pub struct StepOutput<'a, T> {
     pub logits: Option<&'a [T]>,
 }
 
+/// What the engine did to keep a live loop safe, since `new` (not reset by `reset`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SafetyCounts {
+    /// Steps refused for a non-finite input or output; the state was left as before.
+    pub refused_steps: u64,
+    /// Joint commands clamped into the artifact's joint bounds (one per joint and step).
+    pub clamped_joints: u64,
+}
+
 /// Runs a model step by step with its recurrent state. All buffers are
 /// allocated in `new`; `step` allocates nothing.
+///
+/// Live-input rule: a step whose joints or float image hold a NaN or an
+/// infinity is refused with [`StepError::NonFiniteInput`], and one whose output
+/// is not finite with [`StepError::NonFiniteOutput`]; either way the recurrent
+/// state is restored, nothing NaN is returned and `refused_steps` counts it
+/// (a control loop then holds its last command: `hsarnn-rt run`). Every joint
+/// command is clamped into the artifact's joint bounds, counted in
+/// `clamped_joints`; `joints_normalized` stays the model's own prediction, as
+/// the reference computes it.
 #[derive(Debug, Clone)]
 pub struct Engine<T> {
     model: Model<T>,
     state: Vec<Vec<T>>,
+    state_before: Vec<Vec<T>>,
+    counts: SafetyCounts,
     core_buffers: CoreBuffers<T>,
     stack_buffers: StackBuffers<T>,
     image: Vec<T>,
@@ -222,9 +242,11 @@ impl<T: Scalar> Engine<T> {
         let mut stack_buffers = StackBuffers::new();
         stack_buffers.fit(&model.pos_encoder, h, w);
         stack_buffers.fit(&model.decoder, fh, fw);
-        let state = model.core.state_sizes().into_iter().map(zeros).collect();
+        let state: Vec<Vec<T>> = model.core.state_sizes().into_iter().map(zeros).collect();
         Self {
+            state_before: state.clone(),
             state,
+            counts: SafetyCounts::default(),
             core_buffers: model.core.buffers(2 * k, d),
             stack_buffers,
             image: zeros(3 * h * w),
@@ -251,6 +273,10 @@ impl<T: Scalar> Engine<T> {
         &self.state
     }
 
+    pub fn counts(&self) -> SafetyCounts {
+        self.counts
+    }
+
     /// Back to the zero state of a new episode.
     pub fn reset(&mut self) {
         for s in &mut self.state {
@@ -262,6 +288,7 @@ impl<T: Scalar> Engine<T> {
     pub fn step(&mut self, image: Image<'_, T>, joints: &[T], mode: Mode) -> Result<StepOutput<'_, T>, StepError> {
         let d = self.model.config.joint_dim;
         check("joints", d, joints.len())?;
+        self.check_finite("joints", joints)?;
         let [low, high] = &self.model.joint_bounds;
         for j in 0..d {
             self.joints_in[j] = (joints[j] - low[j]) / (high[j] - low[j]);
@@ -272,11 +299,68 @@ impl<T: Scalar> Engine<T> {
     /// One step from normalised joints, as the reference's `DPLModel.step`.
     pub fn step_normalized(&mut self, image: Image<'_, T>, joints: &[T], mode: Mode) -> Result<StepOutput<'_, T>, StepError> {
         check("joints", self.model.config.joint_dim, joints.len())?;
+        self.check_finite("joints", joints)?;
         self.joints_in.copy_from_slice(joints);
         self.run(image, mode)
     }
 
+    /// Refuses (and counts) a step over non-finite values before anything runs.
+    fn check_finite(&mut self, what: &'static str, values: &[T]) -> Result<(), StepError> {
+        match first_non_finite(values) {
+            None => Ok(()),
+            Some(index) => {
+                self.counts.refused_steps += 1;
+                Err(StepError::NonFiniteInput { what, index })
+            }
+        }
+    }
+
     fn run(&mut self, image: Image<'_, T>, mode: Mode) -> Result<StepOutput<'_, T>, StepError> {
+        if let Image::Chw(values) = image {
+            self.check_finite("image", values)?;
+        }
+        for (before, now) in self.state_before.iter_mut().zip(&self.state) {
+            before.copy_from_slice(now);
+        }
+        self.compute(image, mode)?;
+        let outputs: [(&'static str, &[T]); 4] = [
+            ("joints", &self.joints_normalized),
+            ("points", &self.points),
+            ("enc_points", &self.enc_points),
+            ("image", if mode == Mode::Full { &self.image_out } else { &[] }),
+        ];
+        if let Some((what, index)) = outputs.iter().find_map(|(what, v)| first_non_finite(v).map(|i| (*what, i))) {
+            for (now, before) in self.state.iter_mut().zip(&self.state_before) {
+                now.copy_from_slice(before);
+            }
+            self.counts.refused_steps += 1;
+            return Err(StepError::NonFiniteOutput { what, index });
+        }
+        let m = &self.model;
+        let [low, high] = &m.joint_bounds;
+        for (j, raw) in self.joints_raw.iter_mut().enumerate() {
+            let value = self.joints_normalized[j] * (high[j] - low[j]) + low[j];
+            *raw = if value < low[j] {
+                low[j]
+            } else if value > high[j] {
+                high[j]
+            } else {
+                value
+            };
+            self.counts.clamped_joints += (*raw != value) as u64;
+        }
+        Ok(StepOutput {
+            joints: &self.joints_raw,
+            joints_normalized: &self.joints_normalized,
+            points: &self.points,
+            enc_points: &self.enc_points,
+            image: (mode == Mode::Full).then_some(&self.image_out[..]),
+            logits: m.bins.map(|_| &self.joint_out[..]),
+        })
+    }
+
+    /// The model's step into the engine's buffers.
+    fn compute(&mut self, image: Image<'_, T>, mode: Mode) -> Result<(), StepError> {
         let m = &self.model;
         let c = &m.config;
         let (h, w) = c.image_size;
@@ -313,10 +397,6 @@ impl<T: Scalar> Engine<T> {
         }
         m.point_head.forward(&self.core_buffers.points_hidden, &mut self.points);
         leaky_relu(&mut self.points, slope);
-        let [low, high] = &m.joint_bounds;
-        for (j, raw) in self.joints_raw.iter_mut().enumerate() {
-            *raw = self.joints_normalized[j] * (high[j] - low[j]) + low[j];
-        }
         if mode == Mode::Full {
             m.im_encoder.forward(&self.image, h, w, slope, &mut self.stack_buffers, &mut self.features);
             heatmap(&self.points, k, fh, fw, T::from_f64(c.heatmap_size), &mut self.heat);
@@ -325,15 +405,12 @@ impl<T: Scalar> Engine<T> {
             }
             m.decoder.forward(&self.heat, fh, fw, slope, &mut self.stack_buffers, &mut self.image_out);
         }
-        Ok(StepOutput {
-            joints: &self.joints_raw,
-            joints_normalized: &self.joints_normalized,
-            points: &self.points,
-            enc_points: &self.enc_points,
-            image: (mode == Mode::Full).then_some(&self.image_out[..]),
-            logits: m.bins.map(|_| &self.joint_out[..]),
-        })
+        Ok(())
     }
+}
+
+fn first_non_finite<T: Scalar>(values: &[T]) -> Option<usize> {
+    values.iter().position(|v| !v.to_f64().is_finite())
 }
 
 fn check(what: &'static str, expected: usize, found: usize) -> Result<(), StepError> {

@@ -1,6 +1,9 @@
 //! Artifacts for integration tests, written with the safetensors crate from a
 //! config, so the tests need no Python.
 
+// each test crate compiles this module and uses only part of it
+#![allow(dead_code)]
+
 use std::collections::HashMap;
 
 use hsarnn::artifact::expected_tensors;

@@ -10,7 +10,7 @@ DEMO    := demo_out
 
 RT      := target/release/hsarnn-rt
 
-.PHONY: setup system demo test models table1 clean
+.PHONY: setup system demo test models table1 fuzz rt-bench clean
 
 setup: system $(VENV)/.built $(RT)
 
@@ -86,6 +86,20 @@ table1: setup
 	  --trials $(SWEEP_TRIALS) --out $(TABLE1)
 	$(VENV)/bin/hsarnn analyze --trajectories $(TABLE1)/3x/trajectories --out $(TABLE1)/analysis
 	cat $(TABLE1)/3x/table.md $(TABLE1)/sweep.md $(TABLE1)/analysis/spread.md
+
+# The artifact fuzzer for FUZZ_SECONDS instead of make test's fixed 20,000 cases (tests/fuzz_artifacts.rs);
+# a case that panics lands in target/fuzz-found/. cargo-fuzz would need a nightly toolchain.
+FUZZ_SECONDS ?= 600
+FUZZ_SEED ?= 7
+fuzz:
+	HSARNN_FUZZ_SECONDS=$(FUZZ_SECONDS) HSARNN_FUZZ_SEED=$(FUZZ_SEED) cargo test --release --test fuzz_artifacts -- --nocapture
+
+# The deployment loop's timing: hsarnn-rt run at 30 Hz for 10,000 steps with a busy loop on the other core
+# (README, "The deployment loop"). Needs the dataset of `make models`.
+rt-bench: setup
+	@test -f $(TRAIN)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TRAIN)/data --jitter 0.003
+	$(VENV)/bin/hsarnn rt-bench --model models/hsarnnst.safetensors --data $(TRAIN)/data --steps 10000 --rate 30 \
+	  --out runs/rt_bench
 
 clean:
 	rm -rf $(VENV) target $(DEMO)

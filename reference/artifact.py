@@ -19,6 +19,7 @@ from safetensors import safe_open
 from safetensors.torch import save_file
 
 from .config import ModelConfig
+from .durable import write_atomically
 from .model import DPLModel
 
 FORMAT_VERSION = 1
@@ -53,10 +54,7 @@ def save_artifact(model: DPLModel, joint_bounds: np.ndarray, path: str | os.Path
         "config": model.config.to_json(),
         "joint_bounds": json.dumps(bounds.tolist()),
     }
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    save_file(tensors, str(tmp), metadata=metadata)
-    os.replace(tmp, path)
+    write_atomically(path, lambda tmp: save_file(tensors, str(tmp), metadata=metadata))
 
 
 def _parse_bounds(text: str, joint_dim: int, path: Path) -> np.ndarray:

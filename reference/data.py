@@ -17,12 +17,15 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from .durable import replace_directory
 
 META_FILE = "dataset.json"
 SPLITS = ("train", "test")  # EIPL's tutorial layout
@@ -171,11 +174,19 @@ def save_dataset(data: Dataset, root: str | os.PathLike) -> None:
     """Writes the EIPL layout; validates first so no bad dataset is ever written."""
     root = Path(root)
     validate(data, root)
-    root.mkdir(parents=True, exist_ok=True)
-    np.save(root / "images.npy", data.images)
-    np.save(root / "joints.npy", data.joints)
-    np.save(root / "joint_bounds.npy", data.joint_bounds)
-    (root / META_FILE).write_text(json.dumps(data.meta, indent=2) + "\n")
+
+    def fill(tmp: Path) -> None:
+        np.save(tmp / "images.npy", data.images)
+        np.save(tmp / "joints.npy", data.joints)
+        np.save(tmp / "joint_bounds.npy", data.joint_bounds)
+        (tmp / META_FILE).write_text(json.dumps(data.meta, indent=2) + "\n")
+        # whatever else the directory holds (a figure, the user's notes) stays
+        for item in root.iterdir() if root.is_dir() else ():
+            if not (tmp / item.name).exists():
+                (shutil.copytree if item.is_dir() else shutil.copy2)(item, tmp / item.name)
+
+    # a kill while writing leaves the old dataset or the complete new one, never a mix
+    replace_directory(root, fill)
 
 
 def synthetic_dataset(sequences: int = 3, steps: int = 400, image_size: int = 64, joint_dim: int = 8,

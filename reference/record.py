@@ -14,6 +14,8 @@ import shutil
 import sys
 from pathlib import Path
 
+from .durable import write_atomically
+
 SESSIONS = "sessions.json"
 
 
@@ -40,9 +42,7 @@ def log_session(run_dir: str | os.PathLike, argv: list[str] | None = None) -> No
                      "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                      "machine": machine()})
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(sessions, indent=1) + "\n")
-    os.replace(tmp, path)
+    write_atomically(path, lambda tmp: tmp.write_text(json.dumps(sessions, indent=1) + "\n"))
 
 
 def training_record(run_dir: str | os.PathLike) -> dict:

@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
+import io
 import json
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -27,6 +30,7 @@ from tqdm import tqdm
 from .augment import augment, noisy_joints
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
+from .durable import write_atomically
 from .model import DPLModel, SequenceOutput, eipl_init
 
 CHECKPOINT_FORMAT = "hsarnn-checkpoint-1"
@@ -138,10 +142,28 @@ def _score(metrics: dict[str, float]) -> tuple[float, float]:
     return (metrics["success"], metrics["cups_grasped"])
 
 
-def _atomic_save(obj: dict, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+# A checkpoint file is this line, the SHA-256 of the payload in hex and a newline, then torch.save's bytes; the
+# digest catches a torn or flipped file that torch.load would read without a word. Files without the line
+# (written before it existed) are read as plain torch.save files.
+_CHECKSUM_LINE = b"hsarnn-checkpoint-sha256\n"
+
+
+def _save_checkpoint(obj: dict, path: Path) -> None:
+    """Writes durably (fsync, rename) and keeps the one before as `checkpoint.prev`, the fallback for a corrupt one."""
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    payload = buffer.getvalue()
+
+    def write(tmp: Path) -> None:
+        tmp.write_bytes(_CHECKSUM_LINE + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
+
+    if path.exists():
+        os.replace(path, _previous(path))
+    write_atomically(path, write)
+
+
+def _previous(path: Path) -> Path:
+    return path.with_name(path.name + ".prev")
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
@@ -151,13 +173,31 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         path = RunDir(path).checkpoint
     if not path.is_file():
         raise CheckpointError(f"{path}: no such checkpoint")
+    data = path.read_bytes()
+    if data.startswith(_CHECKSUM_LINE):
+        digest, _, data = data[len(_CHECKSUM_LINE):].partition(b"\n")
+        if hashlib.sha256(data).hexdigest().encode() != digest:
+            raise CheckpointError(f"{path}: corrupt checkpoint (its SHA-256 does not match its contents)")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as err:
         raise CheckpointError(f"{path}: unreadable checkpoint ({err})") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not an hsarnn checkpoint (format {ckpt.get('format') if isinstance(ckpt, dict) else None!r})")
     return ckpt
+
+
+def _load_latest_good(path: Path) -> dict:
+    """The checkpoint, or with a warning the one before it when the latest is missing or corrupt (a kill between
+    keeping the previous and writing the new, a torn disk write)."""
+    try:
+        return load_checkpoint(path)
+    except CheckpointError as err:
+        previous = _previous(path)
+        if not previous.exists():
+            raise
+        warnings.warn(f"{err}; resuming from the previous checkpoint {previous}", stacklevel=3)
+        return load_checkpoint(previous)
 
 
 def plot_loss_curve(metrics_path: Path, png_path: Path) -> None:
@@ -277,8 +317,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
     start_epoch = 0
     best: dict | None = None  # the closed-loop metrics of best.safetensors
-    if resume and run.checkpoint.exists():
-        ckpt = load_checkpoint(run.checkpoint)
+    if resume and (run.checkpoint.exists() or _previous(run.checkpoint).exists()):
+        ckpt = _load_latest_good(run.checkpoint)
         if ckpt["model_config"] != dataclasses.asdict(model_config):
             raise CheckpointError(f"{run.checkpoint}: model config differs from the one requested; refusing to resume")
         # a field added to TrainConfig after the checkpoint was written counts as its default there
@@ -317,7 +357,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     def save(epoch: int) -> None:
         if rank != 0:
             return
-        _atomic_save({"format": CHECKPOINT_FORMAT, "epoch": epoch, "model_config": dataclasses.asdict(model_config),
+        _save_checkpoint({"format": CHECKPOINT_FORMAT, "epoch": epoch, "model_config": dataclasses.asdict(model_config),
                       "train_config": dataclasses.asdict(cfg), "joint_bounds": dataset.joint_bounds.tolist(),
                       "model": model.state_dict(), "optimizer": optimizer.state_dict(), "best": best}, run.checkpoint)
         plot_loss_curve(run.metrics, run.loss_curve)
@@ -445,5 +485,11 @@ def _truncate_metrics(path: Path, last_epoch: int) -> None:
     """Drops metric rows past the checkpoint, written by a run that crashed before its next checkpoint."""
     if not path.exists():
         return
-    rows = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["epoch"] <= last_epoch]
-    path.write_text("".join(row + "\n" for row in rows))
+    def kept(line: str) -> bool:
+        try:
+            return json.loads(line)["epoch"] <= last_epoch
+        except json.JSONDecodeError:  # the torn last line of a killed run
+            return False
+
+    rows = [line for line in path.read_text().splitlines() if line.strip() and kept(line)]
+    write_atomically(path, lambda tmp: tmp.write_text("".join(row + "\n" for row in rows)))

@@ -32,7 +32,8 @@ def _train(args: argparse.Namespace) -> None:
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp,
-                 freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies)
+                 freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies,
+                 checkpoint_every=args.checkpoint_every)
     check = None
     if args.eval_every:
         from reference.train import ClosedLoopCheck
@@ -168,6 +169,15 @@ def _bench(args: argparse.Namespace) -> None:
     print(markdown(results))
 
 
+def _rt_bench(args: argparse.Namespace) -> None:
+    from .rt_bench import markdown, run_loop_bench, write
+
+    results = run_loop_bench(args.model, args.data, args.steps, args.rate, load=not args.no_load)
+    if args.out:
+        write(results, args.out)
+    print(markdown(results), end="")
+
+
 def _synth(args: argparse.Namespace) -> None:
     from reference.data import save_dataset, synthetic_dataset
 
@@ -259,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "checkpoint's epoch")
     p.add_argument("--cache-copies", type=int, help="augmented copies of each sequence encoded for the frozen phase")
     p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
+    p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints (default: the preset's)")
     p.add_argument("--feedback", type=float, help="share of the model's own prediction in the joint input (0: teacher "
                    "forcing, as EIPL; 1: the closed loop's)")
     p.add_argument("--feedback-ramp", type=int, help="epochs over which the feedback share ramps in linearly")
@@ -302,6 +313,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .urdf import ARM_URDF, HAND_FRAME
 
+    p = sub.add_parser("rt-bench", help="the hsarnn-rt control loop at a fixed rate with the other core loaded: "
+                                         "deadline misses and jitter")
+    p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
+    p.add_argument("--data", required=True, type=Path, help="dataset whose frames and joints are fed, cycled")
+    p.add_argument("--steps", type=int, default=10_000)
+    p.add_argument("--rate", type=float, default=30.0, help="control rate (Hz)")
+    p.add_argument("--no-load", action="store_true", help="leave the other core idle")
+    p.add_argument("--out", type=Path, help="directory for rt_loop.json and rt_loop.md")
+    p.set_defaults(func=_rt_bench)
+
     p = sub.add_parser("analyze", help="hand trajectories via FK and their spread across trials (YZ plane)")
     p.add_argument("--trajectories", required=True, type=Path, help="directory of <model>/<position>.npz trial files")
     p.add_argument("--out", required=True, type=Path, help="directory for spread.json, spread.md and hand_yz_<position>.png")
@@ -322,7 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="closed-loop evaluation in the simulator at k-times speed (the paper's Table 1)")
     p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
-    p.add_argument("--backend", default="rust", choices=("rust", "torch"))
+    p.add_argument("--backend", default="rust", choices=("rust", "torch", "rt"),
+                   help="rust: the engine in this process; torch: the reference; rt: the hsarnn-rt control process")
     p.add_argument("--speed", type=float, default=3.0, help="model steps come this many times faster than the teaching rate")
     p.add_argument("--positions", default="A,B,C,D,E")
     p.add_argument("--trials", type=int, default=10)
@@ -336,7 +358,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speeds", default="1,2,3,4,5")
     p.add_argument("--positions", default="A,B,C,D,E")
     p.add_argument("--trials", type=int, default=10, help="seeded trials per position and speed")
-    p.add_argument("--backend", default="rust", choices=("rust", "torch"))
+    p.add_argument("--backend", default="rust", choices=("rust", "torch", "rt"),
+                   help="rust: the engine in this process; torch: the reference; rt: the hsarnn-rt control process")
     p.add_argument("--out", required=True, type=Path, help="directory: <k>x/ per speed, sweep.md, sweep.json, "
                    "success_vs_speed.png")
     p.set_defaults(func=_sweep)

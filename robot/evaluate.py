@@ -21,9 +21,10 @@ from tqdm import tqdm
 from .scene import POSITIONS, TAUGHT
 from .task import StackingTask
 from .teacher import HOME
+from .rt_client import RtPolicy
 from .trajectories import TrialSet, write_trials
 
-BACKENDS = ("rust", "torch")
+BACKENDS = ("rust", "torch", "rt")  # rt: the hsarnn-rt control process (RtPolicy)
 
 
 @dataclass(frozen=True)
@@ -85,8 +86,8 @@ class RustPolicy:
 
 def policy(path: str | Path, backend: str):
     if backend not in BACKENDS:
-        raise ValueError(f"backend: {backend!r} is neither of {BACKENDS}")
-    return RustPolicy(path) if backend == "rust" else TorchPolicy(path)
+        raise ValueError(f"backend: {backend!r} is none of {BACKENDS}")
+    return {"rust": RustPolicy, "torch": TorchPolicy, "rt": RtPolicy}[backend](path)
 
 
 @dataclass
@@ -160,6 +161,8 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     finally:
         bar.close()
         task.close()
+        if isinstance(agent, RtPolicy):  # its counts and timing: held steps, clamps, deadline misses
+            results["control_process"] = agent.close()
     all_latency = np.concatenate(latencies) * 1e3
     results["average_success_rate"] = float(np.mean([p["success_rate"] for p in results["positions"].values()]))
     results["latency_ms"] = {"p50": float(np.percentile(all_latency, 50)), "p99": float(np.percentile(all_latency, 99))}

@@ -11,6 +11,7 @@
 
 pub mod artifact;
 pub mod config;
+pub mod control;
 pub mod dataset;
 pub mod error;
 pub mod kinematics;

@@ -4,7 +4,7 @@
 //! loaded in f32 and f64 and stepped with good and bad live values. Nothing may panic, and a step
 //! that returns must return finite values.
 //!
-//! `make test` runs `HSARNN_FUZZ_CASES` cases (default 3000, seed `HSARNN_FUZZ_SEED`, default 1);
+//! `make test` runs `HSARNN_FUZZ_CASES` cases (default 20000, seed `HSARNN_FUZZ_SEED`, default 1);
 //! `make fuzz` runs for `FUZZ_SECONDS`. A case that panics is written to `target/fuzz-found/` and
 //! the test fails naming it: add it to `tests/corpus/` (see its `generate.py`). An abort (which
 //! cannot be caught) fails the run too; rerun with the printed seed and fewer cases to find it.
@@ -222,7 +222,7 @@ fn env_number(name: &str, default: u64) -> u64 {
 #[test]
 fn mutated_artifacts_never_panic_or_return_non_finite_values() {
     let seed = env_number("HSARNN_FUZZ_SEED", 1);
-    let cases = env_number("HSARNN_FUZZ_CASES", 3000);
+    let cases = env_number("HSARNN_FUZZ_CASES", 20_000);
     let deadline = std::env::var("HSARNN_FUZZ_SECONDS").ok().and_then(|v| v.parse().ok()).map(|s| Instant::now() + Duration::from_secs(s));
     let seeds = seeds();
     let found_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/fuzz-found");

@@ -95,11 +95,11 @@ fuzz:
 	HSARNN_FUZZ_SECONDS=$(FUZZ_SECONDS) HSARNN_FUZZ_SEED=$(FUZZ_SEED) cargo test --release --test fuzz_artifacts -- --nocapture
 
 # The deployment loop's timing: hsarnn-rt run at 30 Hz for 10,000 steps with a busy loop on the other core
-# (README, "The deployment loop"). Needs the dataset of `make models`.
+# (README, "The deployment loop"); RT_FLAGS=--realtime runs the control process under SCHED_FIFO.
 rt-bench: setup
 	@test -f $(TRAIN)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TRAIN)/data --jitter 0.003
 	$(VENV)/bin/hsarnn rt-bench --model models/hsarnnst.safetensors --data $(TRAIN)/data --steps 10000 --rate 30 \
-	  --out runs/rt_bench
+	  $(RT_FLAGS) --out runs/rt_bench
 
 clean:
 	rm -rf $(VENV) target $(DEMO)

@@ -172,7 +172,7 @@ def _bench(args: argparse.Namespace) -> None:
 def _rt_bench(args: argparse.Namespace) -> None:
     from .rt_bench import markdown, run_loop_bench, write
 
-    results = run_loop_bench(args.model, args.data, args.steps, args.rate, load=not args.no_load)
+    results = run_loop_bench(args.model, args.data, args.steps, args.rate, load=not args.no_load, realtime=args.realtime)
     if args.out:
         write(results, args.out)
     print(markdown(results), end="")
@@ -320,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=10_000)
     p.add_argument("--rate", type=float, default=30.0, help="control rate (Hz)")
     p.add_argument("--no-load", action="store_true", help="leave the other core idle")
+    p.add_argument("--realtime", action="store_true", help="run the control process under SCHED_FIFO (root)")
     p.add_argument("--out", type=Path, help="directory for rt_loop.json and rt_loop.md")
     p.set_defaults(func=_rt_bench)
 

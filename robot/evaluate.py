@@ -59,6 +59,10 @@ class TorchPolicy:
         from reference.data import denormalize_joints, normalize_joints
 
         torch = self.torch
+        for what, values in (("joints", joints), ("image", image)):  # the Rust engine's live-input rule
+            bad = np.flatnonzero(~np.isfinite(values))
+            if len(bad):
+                raise ValueError(f"{what}: value {bad[0]} is not finite")
         with torch.no_grad():
             frame = torch.from_numpy(image).permute(2, 0, 1)[None].float().div_(255.0)
             normalized = torch.from_numpy(normalize_joints(joints, self.bounds)).float()[None]

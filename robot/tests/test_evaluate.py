@@ -80,3 +80,15 @@ def test_sweep_tabulates_success_by_speed(artifacts, tmp_path):
     assert (cell["all"], cell["taught"], cell["untaught"]) == (0.75, 1.0, 0.5)
     assert "| sarnn | 0 (0 / 0) | 75 (100 / 50) |" in (tmp_path / "sweep.md").read_text()
     assert (tmp_path / "success_vs_speed.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("backend", ["rust", "torch"])
+def test_both_in_process_backends_refuse_non_finite_readings_alike(artifacts, backend):
+    agent = policy(artifacts["sarnn"], backend)
+    agent.reset()
+    frame, joints = np.zeros((64, 64, 3), np.uint8), BOUNDS.mean(axis=0).astype(np.float64)
+    command, _ = agent.act(frame, joints)
+    assert ((command >= BOUNDS[0]) & (command <= BOUNDS[1])).all(), "commands stay within the joint bounds"
+    joints[5] = np.nan
+    with pytest.raises(ValueError, match="joints: value 5 is not finite"):
+        agent.act(frame, joints)

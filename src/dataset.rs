@@ -33,7 +33,7 @@ fn header(bytes: &[u8], path: &str) -> Result<(String, Vec<usize>, usize), Datas
     };
     let text = bytes.get(start..start + len).and_then(|h| std::str::from_utf8(h).ok()).ok_or_else(|| bad("truncated header"))?;
     let field = |key: &str| -> Option<&str> {
-        let rest = &text[text.find(&format!("'{key}':"))? + key.len() + 3..];
+        let rest = text.get(text.find(&format!("'{key}':"))? + key.len() + 3..)?;
         Some(rest.trim_start())
     };
     let descr = field("descr").and_then(|r| r.strip_prefix('\'')).and_then(|r| r.split('\'').next()).ok_or_else(|| bad("no descr"))?;
@@ -57,10 +57,12 @@ fn read(path: &Path, descr: &str, item: usize) -> Result<(Vec<usize>, Vec<u8>), 
     if found != descr {
         return Err(DatasetError::Format { path: name, problem: format!("dtype {found}, expected {descr}") });
     }
-    let n: usize = shape.iter().product();
-    let data = bytes.get(offset..offset + n * item).ok_or_else(|| DatasetError::Format {
+    // checked: a header may claim any shape, the data must then be in the file
+    let n = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d));
+    let end = n.and_then(|n| n.checked_mul(item)).and_then(|len| len.checked_add(offset));
+    let data = end.and_then(|end| bytes.get(offset..end)).ok_or_else(|| DatasetError::Format {
         path: name.clone(),
-        problem: format!("holds fewer than the {n} values of shape {shape:?}"),
+        problem: format!("holds fewer values than its shape {shape:?}"),
     })?;
     Ok((shape, data.to_vec()))
 }
@@ -104,5 +106,43 @@ impl Recording {
     pub fn dims(&self) -> (usize, usize, usize, usize, usize) {
         let s = &self.images.shape;
         (s[0], s[1], self.joints.shape[2], s[2], s[3])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn npy(header: &str, data: &[u8]) -> Vec<u8> {
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        out.extend_from_slice(header.as_bytes());
+        out.extend_from_slice(data);
+        out
+    }
+
+    fn read_bytes(name: &str, bytes: &[u8]) -> Result<NpyArray<u8>, DatasetError> {
+        let path = std::env::temp_dir().join(format!("hsarnn-npy-{}-{name}.npy", std::process::id()));
+        std::fs::write(&path, bytes).unwrap();
+        let out = read_u8(&path);
+        std::fs::remove_file(&path).unwrap();
+        out
+    }
+
+    #[test]
+    fn hostile_npy_headers_are_errors_not_panics() {
+        let good = npy("{'descr': '|u1', 'fortran_order': False, 'shape': (2, 3), }", &[1, 2, 3, 4, 5, 6]);
+        assert_eq!(read_bytes("good", &good).unwrap().shape, vec![2, 3]);
+        let cases = [
+            ("overflow", npy("{'descr': '|u1', 'fortran_order': False, 'shape': (18446744073709551615, 3), }", &[0; 6]),
+             "holds fewer values than its shape"),
+            ("short", npy("{'descr': '|u1', 'fortran_order': False, 'shape': (2, 4), }", &[0; 6]), "holds fewer values"),
+            ("ends_at_key", npy("{'descr':", &[]), "no descr"),
+            ("multibyte", npy("{'descr':\u{e9}\u{e9}\u{e9}", &[]), "no descr"),
+        ];
+        for (name, bytes, expected) in cases {
+            let err = read_bytes(name, &bytes).unwrap_err().to_string();
+            assert!(err.contains(expected), "{name}: {err}");
+        }
     }
 }

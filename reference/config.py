@@ -123,6 +123,12 @@ class TrainConfig:
 
     epochs: int = 2000
     lr: float = 1e-3
+    # Cosine decay of the learning rate from `lr` at epoch `lr_decay_start` (0: constant, as EIPL) to
+    # `lr * lr_final_factor` over `lr_decay_epochs` epochs, then constant: fixed in epochs, not in the run's
+    # length, so a run resumed with more epochs keeps the rates it already used.
+    lr_decay_start: int = 0
+    lr_decay_epochs: int = 1000
+    lr_final_factor: float = 0.1
     adam_eps: float = 1e-7
     batch_size: int = 3  # sequences per optimiser step
     image_loss_weight: float = 0.1
@@ -185,6 +191,10 @@ class TrainConfig:
         if self.window < 0 or self.window == 1 or self.burn_in < 0:
             raise ValueError(f"TrainConfig: window must be 0 (whole sequences) or at least 2, burn_in non-negative; "
                              f"got window {self.window}, burn_in {self.burn_in}")
+        if self.lr_decay_start < 0 or self.lr_decay_epochs < 1 or not 0.0 < self.lr_final_factor <= 1.0:
+            raise ValueError("TrainConfig: lr_decay_start must be non-negative, lr_decay_epochs positive and "
+                             f"lr_final_factor in (0, 1]; got {self.lr_decay_start}, {self.lr_decay_epochs}, "
+                             f"{self.lr_final_factor}")
         if self.epochs < 1 or self.batch_size < 1 or self.checkpoint_every < 1:
             raise ValueError("TrainConfig: epochs, batch_size and checkpoint_every must be positive")
 

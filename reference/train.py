@@ -14,6 +14,7 @@ import dataclasses
 import hashlib
 import io
 import json
+import math
 import os
 import time
 import warnings
@@ -38,6 +39,14 @@ CHECKPOINT_FORMAT = "hsarnn-checkpoint-1"
 
 class CheckpointError(ValueError):
     """A checkpoint is unreadable or does not fit the run it is resumed into."""
+
+
+def learning_rate(epoch: int, cfg: TrainConfig) -> float:
+    """The rate of an epoch: `cfg.lr`, or from `lr_decay_start` on its cosine decay to `lr * lr_final_factor`."""
+    if not cfg.lr_decay_start or epoch < cfg.lr_decay_start:
+        return cfg.lr
+    progress = min(1.0, (epoch - cfg.lr_decay_start) / cfg.lr_decay_epochs)
+    return cfg.lr * (cfg.lr_final_factor + (1.0 - cfg.lr_final_factor) * 0.5 * (1.0 + math.cos(math.pi * progress)))
 
 
 def point_loss_ramp(epoch: int, ramp_epochs: int) -> float:
@@ -325,10 +334,12 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         defaults = dataclasses.asdict(TrainConfig())
         saved = {k: ckpt["train_config"].get(k, defaults[k]) for k in defaults if k != "epochs"}
         wanted = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "epochs"}
-        # freezing that starts at or after the checkpoint's epoch (or never) left the run so far the same
-        if all(c["freeze_vision_after"] == 0 or c["freeze_vision_after"] >= ckpt["epoch"] for c in (saved, wanted)):
-            for key in ("freeze_vision_after", "cache_copies"):
-                saved[key] = wanted[key]
+        # freezing or a decay that starts at or after the checkpoint's epoch (or never) left the run so far the same
+        for start, keys in (("freeze_vision_after", ("freeze_vision_after", "cache_copies")),
+                            ("lr_decay_start", ("lr_decay_start", "lr_decay_epochs", "lr_final_factor"))):
+            if all(c[start] == 0 or c[start] >= ckpt["epoch"] for c in (saved, wanted)):
+                for key in keys:
+                    saved[key] = wanted[key]
         if saved != wanted:
             diff = sorted(k for k in wanted if saved.get(k) != wanted[k])
             raise CheckpointError(f"{run.checkpoint}: training config differs in {diff}; refusing to resume")
@@ -375,6 +386,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         order = torch.randperm(n, generator=gen)
         shard = order[rank * (n // world):(rank + 1) * (n // world)] if world > 1 else order
         ramp = point_loss_ramp(epoch, cfg.point_loss_ramp_epochs)
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(epoch, cfg)
         feedback = cfg.feedback * min(1.0, (epoch + 1) / cfg.feedback_ramp_epochs) if cfg.feedback_ramp_epochs else cfg.feedback
         sums = {"image_loss": 0.0, "joint_loss": 0.0, "point_loss": 0.0, "loss": 0.0}
         length = min(cfg.window, steps) if cfg.window else steps
@@ -443,6 +456,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         if rank == 0:
             with run.metrics.open("a") as fh:
                 fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": feedback,
+                                     "lr": optimizer.param_groups[0]["lr"],
                                      "vision_frozen": frozen, "seconds": elapsed,
                                      "frames_per_second": frames / elapsed,
                                      **{f"closed_loop_{k}": v for k, v in evaluated.items()}}) + "\n")

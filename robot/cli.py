@@ -33,7 +33,8 @@ def _train(args: argparse.Namespace) -> None:
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp,
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies,
-                 checkpoint_every=args.checkpoint_every)
+                 checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
+                 lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
     check = None
     if args.eval_every:
         from reference.train import ClosedLoopCheck
@@ -270,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-copies", type=int, help="augmented copies of each sequence encoded for the frozen phase")
     p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
     p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints (default: the preset's)")
+    p.add_argument("--lr-decay-start", type=int, help="epoch from which the learning rate decays (cosine; 0: constant)")
+    p.add_argument("--lr-decay-epochs", type=int, help="epochs the decay takes (default 1000)")
+    p.add_argument("--lr-final-factor", type=float, help="the rate after the decay, as a share of --lr (default 0.1)")
     p.add_argument("--feedback", type=float, help="share of the model's own prediction in the joint input (0: teacher "
                    "forcing, as EIPL; 1: the closed loop's)")
     p.add_argument("--feedback-ramp", type=int, help="epochs over which the feedback share ramps in linearly")

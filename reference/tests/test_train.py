@@ -5,7 +5,7 @@ import torch
 
 from robot.cli import main
 from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
-from reference.train import CheckpointError, load_checkpoint, point_loss_ramp, train
+from reference.train import CheckpointError, learning_rate, load_checkpoint, point_loss_ramp, train
 
 # No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
 OVERFIT = TrainConfig(epochs=200, lr=1e-2, batch_size=2, point_loss_ramp_epochs=1, image_noise_std=0.0, joint_noise_std=0.0,
@@ -267,3 +267,26 @@ def test_freezing_cannot_be_moved_before_the_checkpoint(tiny_data, tmp_path):
     with pytest.raises(CheckpointError, match="freeze_vision_after"):
         train(_config("sarnn"), tiny_data, tmp_path, TrainConfig(**{**SHORT.__dict__, "epochs": 8, "freeze_vision_after": 3}),
               resume=True, progress=False)
+
+
+def test_learning_rate_schedule_is_a_cosine_fixed_in_epochs():
+    cfg = TrainConfig(lr=2e-3, lr_decay_start=10, lr_decay_epochs=4, lr_final_factor=0.25)
+    # cosine from 2e-3 to 5e-4: the midpoint is their mean, and it stays at the end after the decay
+    expected = {0: 2e-3, 9: 2e-3, 10: 2e-3, 12: 1.25e-3, 14: 5e-4, 100: 5e-4}
+    assert {e: learning_rate(e, cfg) for e in expected} == pytest.approx(expected, rel=1e-12)
+    assert learning_rate(50, TrainConfig(lr=3e-3)) == 3e-3  # off by default, as EIPL
+
+
+def test_a_decay_switched_on_at_resume_equals_one_set_from_the_start(tiny_data, tmp_path):
+    base = TrainConfig(**{**SHORT.__dict__, "epochs": 4, "checkpoint_every": 2})
+    decayed = TrainConfig(**{**base.__dict__, "epochs": 8, "lr_decay_start": 4, "lr_decay_epochs": 3})
+    full = train(_config("sarnn"), tiny_data, tmp_path / "full", decayed, progress=False)
+    train(_config("sarnn"), tiny_data, tmp_path / "run", base, progress=False)
+    resumed = train(_config("sarnn"), tiny_data, tmp_path / "run", decayed, resume=True, progress=False)
+    _assert_same_weights(_weights(full.model), _weights(resumed.model))
+    rates = [json.loads(line)["lr"] for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
+    assert rates == pytest.approx([learning_rate(e, decayed) for e in range(8)])
+    assert rates[-1] == pytest.approx(decayed.lr * decayed.lr_final_factor)
+    with pytest.raises(CheckpointError, match="lr_decay_start"):  # a decay before the checkpoint would rewrite it
+        train(_config("sarnn"), tiny_data, tmp_path / "run",
+              TrainConfig(**{**decayed.__dict__, "epochs": 10, "lr_decay_start": 2}), resume=True, progress=False)

@@ -58,14 +58,17 @@ demo: setup
 # The four shipped models (models/*.safetensors, records in models/*.json): the demonstrations, then the
 # four trainings side by side with one thread each (a little more throughput on 2 cores than one after
 # another), each ending with its best weights by closed-loop success copied to models/. EPOCHS is the
-# length of the run, FREEZE the epoch from which only the core and heads train (README, "Training");
+# length of the run, FREEZE the epoch from which only the core and heads train, DECAY the epoch from which the
+# learning rate falls to a tenth over 3000 epochs (README, "Training");
 # an interrupted run resumes from its checkpoint (models/README.md: going on from the shipped runs).
 TRAIN   := runs/models
 MODELS  := sarnn hsarnn sarnnst hsarnnst
-EPOCHS  ?= 5000
+EPOCHS  ?= 8000
 FREEZE  ?= 200
+DECAY   ?= 5000
 RECIPE  := --preset paper --threads 1 --image-loss-share 0.25 --joint-noise 0.1 --window 50 --burn-in 10 \
-           --batch-size 4 --lr 3e-3 --freeze-vision-after $(FREEZE) --eval-every 250 --eval-speeds 1 --eval-trials 2
+           --batch-size 4 --lr 3e-3 --freeze-vision-after $(FREEZE) --lr-decay-start $(DECAY) --lr-decay-epochs 3000 \
+           --eval-every 250 --eval-speeds 1 --eval-trials 2
 models: setup
 	@test -f $(TRAIN)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TRAIN)/data --jitter 0.003
 	pids=; for m in $(MODELS); do \

@@ -87,7 +87,9 @@ def test_steps_match(artifact, data, dtype, record):
         logits = expected.joint_distribution[0].log().numpy()  # compare as log-probabilities: logits up to a constant
         actual_logits = actual["logits"] - actual["logits"].max(-1, keepdims=True)
         logits = logits - logits.max(-1, keepdims=True)
-        tol = 1e-9 if dtype == "f64" else 1e-4
+        # f32: relative to their scale, like the other outputs; a trained head's log-probabilities reach -20 and
+        # more, sums over the hidden vector whose f32 error follows the state's (bounded above)
+        tol = 1e-9 if dtype == "f64" else 1e-5 * max(1.0, float(np.abs(logits).max()))
         record("model step", f"{name} ({weights})", dtype, "log-probabilities", assert_close(actual_logits, logits, tol, "logits"), tol)
 
 

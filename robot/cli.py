@@ -170,6 +170,11 @@ def _bench(args: argparse.Namespace) -> None:
     print(markdown(results))
 
 
+def _add_backend(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", default="rust", choices=("rust", "torch", "rt"),
+                   help="rust: the engine in this process; torch: the reference; rt: the hsarnn-rt control process")
+
+
 def _rt_bench(args: argparse.Namespace) -> None:
     from .rt_bench import markdown, run_loop_bench, write
 
@@ -348,8 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="closed-loop evaluation in the simulator at k-times speed (the paper's Table 1)")
     p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
-    p.add_argument("--backend", default="rust", choices=("rust", "torch", "rt"),
-                   help="rust: the engine in this process; torch: the reference; rt: the hsarnn-rt control process")
+    _add_backend(p)
     p.add_argument("--speed", type=float, default=3.0, help="model steps come this many times faster than the teaching rate")
     p.add_argument("--positions", default="A,B,C,D,E")
     p.add_argument("--trials", type=int, default=10)
@@ -363,8 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speeds", default="1,2,3,4,5")
     p.add_argument("--positions", default="A,B,C,D,E")
     p.add_argument("--trials", type=int, default=10, help="seeded trials per position and speed")
-    p.add_argument("--backend", default="rust", choices=("rust", "torch", "rt"),
-                   help="rust: the engine in this process; torch: the reference; rt: the hsarnn-rt control process")
+    _add_backend(p)
     p.add_argument("--out", required=True, type=Path, help="directory: <k>x/ per speed, sweep.md, sweep.json, "
                    "success_vs_speed.png")
     p.set_defaults(func=_sweep)

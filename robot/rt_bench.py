@@ -34,6 +34,7 @@ def run_loop_bench(model: str | Path, data: str | Path, steps: int = 10_000, rat
     if load and len(cores) > 1:
         busy = subprocess.Popen([sys.executable, "-c", BUSY_LOOP], preexec_fn=lambda: os.sched_setaffinity(0, {load_core}))
     os.sched_setaffinity(0, {control_core})  # the feeding client (this process) waits on the controller, mostly
+
     def control_process_setup() -> None:
         os.sched_setaffinity(0, {control_core})
         if realtime:

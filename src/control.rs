@@ -90,7 +90,8 @@ pub enum Status {
     NoCommand = 2,
 }
 
-/// The engine in a live loop: a refused step holds the last valid command of the episode.
+/// The engine in a live loop: a refused step (counted by the engine's `refused_steps`) holds the last valid
+/// command of the episode.
 pub struct Controller<T> {
     engine: Engine<T>,
     joints: Vec<T>,
@@ -98,7 +99,6 @@ pub struct Controller<T> {
     points: Vec<T>,
     has_command: bool,
     pub steps: u64,
-    pub held: u64,
     body: Vec<u8>,
 }
 
@@ -107,7 +107,7 @@ impl<T: Scalar> Controller<T> {
         let (d, k) = (engine.model().config.joint_dim, engine.model().config.k_points);
         let body = Vec::with_capacity(6 + 4 * (d + 2 * k));
         Self { engine, joints: vec![T::ZERO; d], command: vec![T::ZERO; d], points: vec![T::ZERO; 2 * k], has_command: false,
-               steps: 0, held: 0, body }
+               steps: 0, body }
     }
 
     pub fn engine(&self) -> &Engine<T> {
@@ -135,7 +135,6 @@ impl<T: Scalar> Controller<T> {
             Err(_) if self.has_command => Status::Held,
             Err(_) => Status::NoCommand,
         };
-        self.held += (status != Status::Fresh) as u64;
         let clamped = (self.engine.counts().clamped_joints - clamped_before) as u8;
         self.body.clear();
         self.body.extend_from_slice(&(self.steps as u32).to_le_bytes());

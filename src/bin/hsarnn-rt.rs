@@ -199,7 +199,7 @@ fn run(model_path: &PathBuf, rate: f64) -> Result<()> {
     let counts = controller.engine().counts();
     let mut summary = timing.summary();
     summary["steps"] = controller.steps.into();
-    summary["held_steps"] = controller.held.into();
+    summary["held_steps"] = counts.refused_steps.into(); // every refused step held (or had nothing to hold)
     summary["clamped_joints"] = counts.clamped_joints.into();
     summary["rate_hz"] = rate.into();
     write_frame(&mut output, b'S', summary.to_string().as_bytes())?;

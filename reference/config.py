@@ -144,10 +144,12 @@ class TrainConfig:
     window: int = 0
     burn_in: int = 0
     # Share of the model's own prediction mixed into each step's joint input (reference.model.DPLModel.forward),
-    # ramped in linearly over `feedback_ramp_epochs`: the closed loop feeds back what its commands reached, and a
-    # model trained only on recorded joints drifts away once its own errors come back (0: teacher forcing, EIPL).
+    # ramped in linearly over `feedback_ramp_epochs` from epoch `feedback_start`: the closed loop feeds back what its
+    # commands reached, and a model trained only on recorded joints drifts away once its own errors come back
+    # (0: teacher forcing, EIPL). Like the decay, fixed in epochs, so it can be switched on when a run is resumed.
     feedback: float = 0.0
     feedback_ramp_epochs: int = 0
+    feedback_start: int = 0
     # From epoch `freeze_vision_after` on (0: never), the image encoders and decoder are frozen and only the
     # recurrent core and the heads train, on the attention points of `cache_copies` augmented copies of every
     # sequence, encoded once: a window update then costs the core alone, tens of times less, and the joints
@@ -184,8 +186,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.image_loss_share: {self.image_loss_share} is not in (0, 1]")
         if self.init not in ("eipl", "torch"):
             raise ValueError(f"TrainConfig.init: unknown initialisation {self.init!r}")
-        if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0:
-            raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp)")
+        if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0 or self.feedback_start < 0:
+            raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp or start)")
         if self.freeze_vision_after < 0 or self.cache_copies < 1:
             raise ValueError("TrainConfig: freeze_vision_after must be non-negative and cache_copies positive")
         if self.window < 0 or self.window == 1 or self.burn_in < 0:

@@ -49,6 +49,16 @@ def learning_rate(epoch: int, cfg: TrainConfig) -> float:
     return cfg.lr * (cfg.lr_final_factor + (1.0 - cfg.lr_final_factor) * 0.5 * (1.0 + math.cos(math.pi * progress)))
 
 
+def feedback_share(epoch: int, cfg: TrainConfig) -> float:
+    """The share of the model's own prediction in an epoch's joint input: none before `feedback_start`, then a
+    linear ramp to `feedback` over `feedback_ramp_epochs` (at once without a ramp)."""
+    if epoch < cfg.feedback_start:
+        return 0.0
+    if not cfg.feedback_ramp_epochs:
+        return cfg.feedback
+    return cfg.feedback * min(1.0, (epoch + 1 - cfg.feedback_start) / cfg.feedback_ramp_epochs)
+
+
 def point_loss_ramp(epoch: int, ramp_epochs: int) -> float:
     """EIPL's "s" curve: the point loss weight rises from 0 to 1 over `ramp_epochs` epochs."""
     if epoch >= ramp_epochs:
@@ -332,12 +342,15 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             raise CheckpointError(f"{run.checkpoint}: model config differs from the one requested; refusing to resume")
         # a field added to TrainConfig after the checkpoint was written counts as its default there
         defaults = dataclasses.asdict(TrainConfig())
-        saved = {k: ckpt["train_config"].get(k, defaults[k]) for k in defaults if k != "epochs"}
-        wanted = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "epochs"}
-        # freezing or a decay that starts at or after the checkpoint's epoch (or never) left the run so far the same
-        for start, keys in (("freeze_vision_after", ("freeze_vision_after", "cache_copies")),
-                            ("lr_decay_start", ("lr_decay_start", "lr_decay_epochs", "lr_final_factor"))):
-            if all(c[start] == 0 or c[start] >= ckpt["epoch"] for c in (saved, wanted)):
+        free = ("epochs", "checkpoint_every")  # neither changes what the epochs so far computed
+        saved = {k: ckpt["train_config"].get(k, defaults[k]) for k in defaults if k not in free}
+        wanted = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in free}
+        # freezing, a decay or feedback that starts at or after the checkpoint's epoch (or never) left the run so
+        # far the same, so it may be switched on, off or moved there
+        for start, off, keys in (("freeze_vision_after", "freeze_vision_after", ("freeze_vision_after", "cache_copies")),
+                                 ("lr_decay_start", "lr_decay_start", ("lr_decay_start", "lr_decay_epochs", "lr_final_factor")),
+                                 ("feedback_start", "feedback", ("feedback_start", "feedback", "feedback_ramp_epochs"))):
+            if all(c[off] == 0 or c[start] >= ckpt["epoch"] for c in (saved, wanted)):
                 for key in keys:
                     saved[key] = wanted[key]
         if saved != wanted:
@@ -388,7 +401,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         ramp = point_loss_ramp(epoch, cfg.point_loss_ramp_epochs)
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(epoch, cfg)
-        feedback = cfg.feedback * min(1.0, (epoch + 1) / cfg.feedback_ramp_epochs) if cfg.feedback_ramp_epochs else cfg.feedback
+        feedback = feedback_share(epoch, cfg)
         sums = {"image_loss": 0.0, "joint_loss": 0.0, "point_loss": 0.0, "loss": 0.0}
         length = min(cfg.window, steps) if cfg.window else steps
         pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]

@@ -31,7 +31,7 @@ def _train(args: argparse.Namespace) -> None:
     config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
-                 lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp,
+                 lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies,
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
@@ -282,6 +282,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--feedback", type=float, help="share of the model's own prediction in the joint input (0: teacher "
                    "forcing, as EIPL; 1: the closed loop's)")
     p.add_argument("--feedback-ramp", type=int, help="epochs over which the feedback share ramps in linearly")
+    p.add_argument("--feedback-start", type=int, help="epoch from which the feedback ramps in (default 0); may be set "
+                   "on --resume at or after the checkpoint's epoch")
     p.add_argument("--joint-noise", type=float, help="std of the Gaussian noise on the input joints, [0, 1] scale "
                    "(default: the preset's; EIPL: 0.1)")
     p.add_argument("--eval-every", type=int, default=0, metavar="N",

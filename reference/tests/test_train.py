@@ -5,7 +5,7 @@ import torch
 
 from robot.cli import main
 from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
-from reference.train import CheckpointError, learning_rate, load_checkpoint, point_loss_ramp, train
+from reference.train import CheckpointError, feedback_share, learning_rate, load_checkpoint, point_loss_ramp, train
 
 # No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
 OVERFIT = TrainConfig(epochs=200, lr=1e-2, batch_size=2, point_loss_ramp_epochs=1, image_noise_std=0.0, joint_noise_std=0.0,
@@ -267,6 +267,30 @@ def test_freezing_cannot_be_moved_before_the_checkpoint(tiny_data, tmp_path):
     with pytest.raises(CheckpointError, match="freeze_vision_after"):
         train(_config("sarnn"), tiny_data, tmp_path, TrainConfig(**{**SHORT.__dict__, "epochs": 8, "freeze_vision_after": 3}),
               resume=True, progress=False)
+
+
+def test_feedback_share_ramps_in_from_its_start():
+    cfg = TrainConfig(feedback=0.8, feedback_start=10, feedback_ramp_epochs=4)
+    expected = {0: 0.0, 9: 0.0, 10: 0.2, 11: 0.4, 13: 0.8, 100: 0.8}
+    assert {e: feedback_share(e, cfg) for e in expected} == pytest.approx(expected, rel=1e-12)
+    assert feedback_share(3, TrainConfig(feedback=0.5)) == 0.5  # no ramp: at once
+    assert feedback_share(3, TrainConfig()) == 0.0  # teacher forcing by default, as EIPL
+
+
+def test_feedback_switched_on_at_resume_equals_one_set_from_the_start(tiny_data, tmp_path):
+    base = TrainConfig(**{**SHORT.__dict__, "epochs": 4, "checkpoint_every": 2})
+    fed = TrainConfig(**{**base.__dict__, "epochs": 7, "feedback": 1.0, "feedback_start": 4, "feedback_ramp_epochs": 2})
+    full = train(_config("sarnnst"), tiny_data, tmp_path / "full", fed, progress=False)
+    train(_config("sarnnst"), tiny_data, tmp_path / "run", base, progress=False)
+    # checkpoint_every may change too: it decides when state is saved, not what is computed
+    resumed = train(_config("sarnnst"), tiny_data, tmp_path / "run", TrainConfig(**{**fed.__dict__, "checkpoint_every": 3}),
+                    resume=True, progress=False)
+    _assert_same_weights(_weights(full.model), _weights(resumed.model))
+    shares = [json.loads(line)["feedback"] for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
+    assert shares == pytest.approx([0, 0, 0, 0, 0.5, 1.0, 1.0])
+    with pytest.raises(CheckpointError, match="feedback"):  # feedback before the checkpoint would rewrite it
+        train(_config("sarnnst"), tiny_data, tmp_path / "run",
+              TrainConfig(**{**fed.__dict__, "epochs": 9, "feedback_start": 2}), resume=True, progress=False)
 
 
 def test_learning_rate_schedule_is_a_cosine_fixed_in_epochs():

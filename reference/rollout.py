@@ -19,18 +19,27 @@ class Rollout:
 
 @torch.no_grad()
 def rollout(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, feedback: float = 1.0,
-            with_image: bool = True) -> Rollout:
+            with_image: bool = True, fed_joints: list[int] | None = None) -> Rollout:
     """Steps the model through recorded images (N, T, 3, H, W) in [0,1].
 
     At step 0 the joint input is the recorded joints[:, 0]; afterwards it is
     feedback * previous prediction + (1 - feedback) * recorded joints, so
     feedback=1 is the closed loop in which the model feeds back its own output.
+    `fed_joints` limits the feedback to those joint indices (None: all); the
+    others get the recorded joints, which shows which joint's own errors make a
+    closed loop drift.
     """
     state = None
     previous = joints[:, 0]
+    share = torch.full(joints.shape[-1:], feedback, dtype=joints.dtype)
+    if fed_joints is not None:
+        for index in fed_joints:
+            if not 0 <= index < joints.shape[-1]:
+                raise ValueError(f"rollout: fed joint {index} is not among the {joints.shape[-1]} joints")
+        share = torch.zeros_like(share).index_fill_(0, torch.tensor(fed_joints, dtype=torch.long), feedback)
     outs = []
     for t in range(joints.shape[1]):
-        x = joints[:, t] if t == 0 else feedback * previous + (1.0 - feedback) * joints[:, t]
+        x = joints[:, t] if t == 0 else share * previous + (1.0 - share) * joints[:, t]
         out = model.step(images[:, t], x, state, with_image=with_image)
         state, previous = out.state, out.joints
         outs.append(out)

@@ -127,15 +127,19 @@ def _replay(args: argparse.Namespace) -> None:
     if data.image_size != model.config.image_size or data.shape[2] != model.config.joint_dim:
         raise ValueError(f"{args.data}: images {data.image_size} and {data.shape[2]} joints do not fit the model "
                          f"({model.config.image_size}, {model.config.joint_dim} joints)")
-    result = rollout(model, data.image_tensor(), data.joint_tensor(), feedback=args.feedback, with_image=False)
+    fed = None if args.fed_joints is None else [int(i) for i in args.fed_joints.split(",") if i.strip()]
+    result = rollout(model, data.image_tensor(), data.joint_tensor(), feedback=args.feedback, with_image=False,
+                     fed_joints=fed)
     predicted = result.joints[:, :-1].numpy()
     recorded = data.joint_tensor()[:, 1:].numpy()
     rmse = np.sqrt(((predicted - recorded) ** 2).mean(axis=(1, 2)))
+    names = data.meta.get("joint_names") or [str(i) for i in range(data.shape[2])]
     positions = data.meta.get("positions") or [str(i) for i in range(data.shape[0])]
     by_position = {str(p): float(np.mean([e for q, e in zip(positions, rmse) if q == p])) for p in dict.fromkeys(positions)}
-    summary = {"model": model.config.name, "feedback": args.feedback,
+    summary = {"model": model.config.name, "feedback": args.feedback, "fed_joints": "all" if fed is None else fed,
                "rmse_normalised": by_position,  # mean over each position's sequences
-               "rmse_per_sequence": [float(e) for e in rmse]}
+               "rmse_per_sequence": [float(e) for e in rmse],
+               "rmse_per_joint": dict(zip(names, np.sqrt(((predicted - recorded) ** 2).mean(axis=(0, 1))).tolist()))}
     args.out.mkdir(parents=True, exist_ok=True)
     np.save(args.out / "predicted_joints.npy", denormalize_joints(result.joints.numpy(), artifact.joint_bounds).astype(np.float32))
     (args.out / "replay.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -312,6 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, type=Path)
     p.add_argument("--out", required=True, type=Path, help="directory for replay.json, replay.png, predicted_joints.npy")
     p.add_argument("--feedback", type=float, default=1.0, help="1: feed back the model's own joints; 0: the recorded ones")
+    p.add_argument("--fed-joints", metavar="I,J,...", help="feed back only these joint indices (default: all); the "
+                   "others are the recorded ones")
     p.set_defaults(func=_replay)
 
     p = sub.add_parser("bench", help="per-step latency: PyTorch eager, TorchScript, ONNX Runtime and the Rust engine")

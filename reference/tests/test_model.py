@@ -100,3 +100,25 @@ def test_feedback_in_training_is_the_rollout_it_imitates(name, feedback):
         stepped = rollout(model, images, joints, feedback=feedback, with_image=False)
     torch.testing.assert_close(trained.joints, stepped.joints, rtol=0, atol=1e-5)
     assert not torch.allclose(trained.joints, model(images, joints).joints)  # feedback did change the inputs
+
+
+def test_rollout_feeds_back_only_the_named_joints():
+    """fed_joints=[7]: the gripper's own prediction comes back, the arm gets the recorded joints, as a loop by hand."""
+    torch.manual_seed(2)
+    model = DPLModel(named_config("sarnnst", image_size=(24, 24))).double().eval()
+    images, joints = torch.rand(2, 6, 3, 24, 24, dtype=torch.float64), torch.rand(2, 6, 8, dtype=torch.float64)
+    with torch.no_grad():
+        state, x, expected = None, joints[:, 0], []
+        for t in range(6):
+            out = model.step(images[:, t], x, state, with_image=False)
+            state = out.state
+            expected.append(out.joints)
+            if t + 1 < 6:
+                x = joints[:, t + 1].clone()
+                x[:, 7] = out.joints[:, 7]
+        torch.testing.assert_close(rollout(model, images, joints, with_image=False, fed_joints=[7]).joints,
+                                   torch.stack(expected, 1), rtol=0, atol=1e-12)
+        torch.testing.assert_close(rollout(model, images, joints, with_image=False, fed_joints=[]).joints,
+                                   model(images, joints).joints, rtol=0, atol=1e-12)
+        with pytest.raises(ValueError, match="fed joint 8"):
+            rollout(model, images, joints, with_image=False, fed_joints=[8])

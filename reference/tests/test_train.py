@@ -108,6 +108,13 @@ def test_cli_train_export_replay(tiny_data, tmp_path, capsys):
     repeated = json.loads((tmp_path / "rep2" / "replay.json").read_text())
     assert repeated["rmse_per_sequence"] == summary["rmse_per_sequence"]  # two sequences of one position: both kept
     assert repeated["rmse_normalised"] == {"C": pytest.approx(sum(summary["rmse_per_sequence"]) / 2)}
+    assert main(["replay", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"), "--out",
+                 str(tmp_path / "rep3"), "--fed-joints", ""]) == 0  # nothing fed back: teacher forcing
+    forced = json.loads((tmp_path / "rep3" / "replay.json").read_text())
+    assert forced["fed_joints"] == [] and len(forced["rmse_per_joint"]) == tiny_data.shape[2]
+    assert main(["replay", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"), "--out",
+                 str(tmp_path / "rep4"), "--feedback", "0"]) == 0
+    assert forced["rmse_per_sequence"] == json.loads((tmp_path / "rep4" / "replay.json").read_text())["rmse_per_sequence"]
     (tmp_path / "data" / "joints.npy").write_bytes(b"junk")
     assert main(["train", "--model", "sarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "bad")]) == 2
     assert "joints.npy: not a readable .npy array" in capsys.readouterr().err

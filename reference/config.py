@@ -150,6 +150,7 @@ class TrainConfig:
     feedback: float = 0.0
     feedback_ramp_epochs: int = 0
     feedback_start: int = 0
+    feedback_joints: tuple[int, ...] = ()  # the joints fed back (joint indices); empty: all
     # From epoch `freeze_vision_after` on (0: never), the image encoders and decoder are frozen and only the
     # recurrent core and the heads train, on the attention points of `cache_copies` augmented copies of every
     # sequence, encoded once: a window update then costs the core alone, tens of times less, and the joints
@@ -186,7 +187,9 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.image_loss_share: {self.image_loss_share} is not in (0, 1]")
         if self.init not in ("eipl", "torch"):
             raise ValueError(f"TrainConfig.init: unknown initialisation {self.init!r}")
-        if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0 or self.feedback_start < 0:
+        object.__setattr__(self, "feedback_joints", tuple(int(i) for i in self.feedback_joints))  # JSON gives lists
+        if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0 or self.feedback_start < 0 \
+                or any(i < 0 for i in self.feedback_joints):
             raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp or start)")
         if self.freeze_vision_after < 0 or self.cache_copies < 1:
             raise ValueError("TrainConfig: freeze_vision_after must be non-negative and cache_copies positive")

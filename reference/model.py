@@ -102,14 +102,14 @@ class DPLModel(nn.Module):
         return self.softmax_transform.decode(joint_out, self.config.st_decode)
 
     def forward(self, images: torch.Tensor, joints: torch.Tensor, state: State | None = None,
-                image_steps: torch.Tensor | None = None, feedback: float = 0.0) -> SequenceOutput:
+                image_steps: torch.Tensor | None = None, feedback: float | torch.Tensor = 0.0) -> SequenceOutput:
         """Teacher forcing over a sequence: images (N, T, 3, H, W) in [0,1], joints (N, T, D) normalised.
 
         `image_steps` (S,) limits the image encoder and decoder to those steps: they feed nothing back, so a
         training run that takes its image loss on a subset of steps need not compute the rest.
         `feedback` in [0, 1] mixes the model's own (detached, decoded) prediction into each step's joint input,
         x_t <- (1 - feedback) x_t + feedback y_(t-1), as the closed loop feeds back the joints its commands
-        reached (scheduled sampling); 0 is pure teacher forcing."""
+        reached (scheduled sampling); 0 is pure teacher forcing. A tensor (D,) gives each joint its own share."""
         n, t = joints.shape[:2]
         frames = images.flatten(0, 1)
         enc_points = self.encode_points(frames).reshape(n, t, -1)
@@ -120,8 +120,8 @@ class DPLModel(nn.Module):
         pred_images = self.decode_image(dec_decoded.flatten(0, 1), features).reshape(decoded.shape)
         return SequenceOutput(joint_out, self.decode_joints(joint_out), enc_points, dec, pred_images, image_steps)
 
-    def run_core(self, enc_points: torch.Tensor, joints: torch.Tensor, state: State | None = None, feedback: float = 0.0,
-                 heads: bool = True) -> tuple[torch.Tensor | None, torch.Tensor | None, State]:
+    def run_core(self, enc_points: torch.Tensor, joints: torch.Tensor, state: State | None = None,
+                 feedback: float | torch.Tensor = 0.0, heads: bool = True) -> tuple[torch.Tensor | None, torch.Tensor | None, State]:
         """The recurrent core over encoded points (N, T, 2k) and joints (N, T, D): (joint head output, predicted
         points, final state), the heads batched over time; `heads=False` returns the state only (burn-in).
         The core and the heads stay float32 under autocast: the joints are the output, and bf16 keeps three digits."""
@@ -131,6 +131,8 @@ class DPLModel(nn.Module):
             if state is None:
                 state = self.initial_state(n, joints)
             points_hidden, joints_hidden = [], []
+            share = torch.as_tensor(feedback, dtype=joints.dtype, device=joints.device)
+            feeding = bool(share.any())
             x = joints[:, 0]
             for i in range(t):
                 hp, hj, state = self.core(enc_points[:, i].to(joints.dtype), x, state)
@@ -138,10 +140,10 @@ class DPLModel(nn.Module):
                 joints_hidden.append(hj)
                 if i + 1 < t:
                     x = joints[:, i + 1]
-                    if feedback:
+                    if feeding:
                         with torch.no_grad():
                             guess = self.decode_joints(self.heads(hp, hj)[0])
-                        x = torch.lerp(x, guess, feedback)
+                        x = torch.lerp(x, guess, share)
             if not heads:
                 return None, None, state
             joint_out, dec = self.heads(torch.stack(points_hidden, dim=1), torch.stack(joints_hidden, dim=1))

@@ -315,6 +315,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
            closed_loop: ClosedLoopCheck | None, validation: Dataset | None) -> TrainResult:
     dataset = data if isinstance(data, Dataset) else load_dataset(data)
     n, steps, d = dataset.shape
+    if any(i >= d for i in cfg.feedback_joints):
+        raise ValueError(f"TrainConfig.feedback_joints: {list(cfg.feedback_joints)} names a joint beyond the dataset's {d}")
     for name, part in (("dataset", dataset), ("validation data", validation)):
         if part is None:
             continue
@@ -349,7 +351,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         # far the same, so it may be switched on, off or moved there
         for start, off, keys in (("freeze_vision_after", "freeze_vision_after", ("freeze_vision_after", "cache_copies")),
                                  ("lr_decay_start", "lr_decay_start", ("lr_decay_start", "lr_decay_epochs", "lr_final_factor")),
-                                 ("feedback_start", "feedback", ("feedback_start", "feedback", "feedback_ramp_epochs"))):
+                                 ("feedback_start", "feedback", ("feedback_start", "feedback", "feedback_ramp_epochs", "feedback_joints"))):
             if all(c[off] == 0 or c[start] >= ckpt["epoch"] for c in (saved, wanted)):
                 for key in keys:
                     saved[key] = wanted[key]
@@ -401,7 +403,9 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         ramp = point_loss_ramp(epoch, cfg.point_loss_ramp_epochs)
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(epoch, cfg)
-        feedback = feedback_share(epoch, cfg)
+        share = feedback_share(epoch, cfg)
+        feedback = share if not cfg.feedback_joints else torch.zeros(d).index_fill_(
+            0, torch.tensor(cfg.feedback_joints), share).to(device)
         sums = {"image_loss": 0.0, "joint_loss": 0.0, "point_loss": 0.0, "loss": 0.0}
         length = min(cfg.window, steps) if cfg.window else steps
         pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
@@ -468,7 +472,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 os.replace(run.latest, run.best)
         if rank == 0:
             with run.metrics.open("a") as fh:
-                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": feedback,
+                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": share,
                                      "lr": optimizer.param_groups[0]["lr"],
                                      "vision_frozen": frozen, "seconds": elapsed,
                                      "frames_per_second": frames / elapsed,

@@ -32,6 +32,7 @@ def _train(args: argparse.Namespace) -> None:
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
+                 feedback_joints=None if args.feedback_joints is None else _indices(args.feedback_joints),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies,
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
@@ -86,6 +87,14 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
     return metrics
 
 
+def _indices(text: str) -> tuple[int, ...]:
+    """"7" or "0,3,7" (or "" for none) -> joint indices."""
+    try:
+        return tuple(int(i) for i in text.split(",") if i.strip())
+    except ValueError:
+        raise ValueError(f"joint indices: {text!r} is not a comma-separated list of integers") from None
+
+
 def _warn_if_recorded_on_another_arm(meta: dict, path: Path) -> None:
     """A dataset from the simulator names the servos it was recorded with; a model trained on another arm's
     demonstrations learns that arm's lag, so say so (other datasets, a real robot's, have no such record)."""
@@ -127,7 +136,7 @@ def _replay(args: argparse.Namespace) -> None:
     if data.image_size != model.config.image_size or data.shape[2] != model.config.joint_dim:
         raise ValueError(f"{args.data}: images {data.image_size} and {data.shape[2]} joints do not fit the model "
                          f"({model.config.image_size}, {model.config.joint_dim} joints)")
-    fed = None if args.fed_joints is None else [int(i) for i in args.fed_joints.split(",") if i.strip()]
+    fed = None if args.fed_joints is None else list(_indices(args.fed_joints))
     result = rollout(model, data.image_tensor(), data.joint_tensor(), feedback=args.feedback, with_image=False,
                      fed_joints=fed)
     predicted = result.joints[:, :-1].numpy()
@@ -286,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--feedback", type=float, help="share of the model's own prediction in the joint input (0: teacher "
                    "forcing, as EIPL; 1: the closed loop's)")
     p.add_argument("--feedback-ramp", type=int, help="epochs over which the feedback share ramps in linearly")
+    p.add_argument("--feedback-joints", metavar="I,J,...", help="feed back only these joint indices (default: all)")
     p.add_argument("--feedback-start", type=int, help="epoch from which the feedback ramps in (default 0); may be set "
                    "on --resume at or after the checkpoint's epoch")
     p.add_argument("--joint-noise", type=float, help="std of the Gaussian noise on the input joints, [0, 1] scale "

@@ -5,6 +5,7 @@ import torch
 
 from robot.cli import main
 from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
+from reference.rollout import rollout
 from reference.train import CheckpointError, feedback_share, learning_rate, load_checkpoint, point_loss_ramp, train
 
 # No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
@@ -298,6 +299,28 @@ def test_feedback_switched_on_at_resume_equals_one_set_from_the_start(tiny_data,
     with pytest.raises(CheckpointError, match="feedback"):  # feedback before the checkpoint would rewrite it
         train(_config("sarnnst"), tiny_data, tmp_path / "run",
               TrainConfig(**{**fed.__dict__, "epochs": 9, "feedback_start": 2}), resume=True, progress=False)
+
+
+def test_feedback_of_named_joints_only_feeds_those(tiny_data, tmp_path):
+    """feedback_joints=(7,): training's joint input is the gripper's own prediction and the recorded arm joints,
+    which is forward() with a per-joint share; a joint index beyond the data is refused."""
+    from reference.model import DPLModel
+
+    torch.manual_seed(3)
+    model = DPLModel(_config("sarnnst")).double().eval()
+    images = torch.rand(1, 5, 3, 24, 24, dtype=torch.float64)
+    joints = torch.rand(1, 5, 8, dtype=torch.float64)
+    share = torch.zeros(8, dtype=torch.float64).index_fill_(0, torch.tensor([7]), 1.0)
+    with torch.no_grad():
+        fed = model(images, joints, feedback=share).joints
+        by_hand = rollout(model, images, joints, with_image=False, fed_joints=[7]).joints
+    torch.testing.assert_close(fed, by_hand, rtol=0, atol=1e-12)
+    cfg = TrainConfig(**{**SHORT.__dict__, "epochs": 2, "feedback": 1.0, "feedback_joints": [7]})
+    assert cfg.feedback_joints == (7,)
+    train(_config("sarnnst"), tiny_data, tmp_path / "ok", cfg, progress=False)
+    with pytest.raises(ValueError, match="feedback_joints"):
+        train(_config("sarnnst"), tiny_data, tmp_path / "bad", TrainConfig(**{**cfg.__dict__, "feedback_joints": (8,)}),
+              progress=False)
 
 
 def test_learning_rate_schedule_is_a_cosine_fixed_in_epochs():

@@ -88,3 +88,21 @@ def test_softmax_transform_expectation_decode(transform):
     torch.testing.assert_close(decoded, values, atol=1e-9, rtol=0)
     with pytest.raises(ValueError, match="unknown mode"):
         transform.decode(transform.target_logits(values), mode="median")
+
+
+@pytest.mark.parametrize("bins, sigma", [(2000, 0.01), (2000, 0.002), (50, 0.05), (10, 0.1)])
+def test_softmax_transform_loss_is_the_dense_kl(bins, sigma):
+    """The banded loss equals KL(target || softmax(logits)) over every bin, values and gradients, also at the
+    grid's edges and where the band would cover every bin."""
+    transform = SoftmaxTransform(bins=bins, margin=0.05, sigma=sigma)
+    torch.manual_seed(0)
+    values = torch.cat([torch.rand(6, 8, dtype=torch.float64),
+                        torch.tensor([[-0.05, 0.0, 1e-3, 0.5, 0.999, 1.0, 1.05, 1.05 - 1e-9]], dtype=torch.float64)])
+    logits = (3.0 * torch.randn(7, 8, bins, dtype=torch.float64)).requires_grad_(True)
+    log_target = torch.log_softmax(transform.target_logits(values), dim=-1)
+    dense = (log_target.exp() * (log_target - torch.log_softmax(logits, dim=-1))).sum(-1).mean()
+    (dense_grad,) = torch.autograd.grad(dense, logits)
+    banded = transform.loss(logits, values)
+    (banded_grad,) = torch.autograd.grad(banded, logits)
+    assert banded.item() == pytest.approx(dense.item(), rel=1e-12, abs=1e-12)
+    torch.testing.assert_close(banded_grad, dense_grad, rtol=0, atol=1e-13)

@@ -59,13 +59,15 @@ demo: setup
 # four trainings side by side with one thread each (a little more throughput on 2 cores than one after
 # another), each ending with its best weights by closed-loop success copied to models/. EPOCHS is the
 # length of the run, FREEZE the epoch from which only the core and heads train, DECAY the epoch from which the
-# learning rate falls to a tenth over 3000 epochs (README, "Training");
+# learning rate falls to a tenth over 3000 epochs, FEEDBACK the epoch from which the ST models train on half their
+# own predictions as joint input (scheduled sampling; README, "Training");
 # an interrupted run resumes from its checkpoint (models/README.md: going on from the shipped runs).
 TRAIN   := runs/models
 MODELS  := sarnn hsarnn sarnnst hsarnnst
 EPOCHS  ?= 8000
 FREEZE  ?= 200
 DECAY   ?= 5000
+FEEDBACK ?= 5000
 RECIPE  := --preset paper --threads 1 --image-loss-share 0.25 --joint-noise 0.1 --window 50 --burn-in 10 \
            --batch-size 4 --lr 3e-3 --freeze-vision-after $(FREEZE) --lr-decay-start $(DECAY) --lr-decay-epochs 3000 \
            --eval-every 250 --eval-speeds 1 --eval-trials 2
@@ -73,7 +75,8 @@ models: setup
 	@test -f $(TRAIN)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TRAIN)/data --jitter 0.003
 	pids=; for m in $(MODELS); do \
 	  OMP_NUM_THREADS=1 $(VENV)/bin/hsarnn train --model $$m --data $(TRAIN)/data --out $(TRAIN)/$$m \
-	    $(RECIPE) --epochs $(EPOCHS) --resume > $(TRAIN)/$$m.log 2>&1 & pids="$$pids $$!"; \
+	    $(RECIPE) $$(case $$m in *st) echo --feedback 0.5 --feedback-start $(FEEDBACK) --feedback-ramp 200;; esac) \
+	    --epochs $(EPOCHS) --resume > $(TRAIN)/$$m.log 2>&1 & pids="$$pids $$!"; \
 	done; for p in $$pids; do wait $$p || { tail -n 5 $(TRAIN)/*.log; exit 1; }; done
 	for m in $(MODELS); do $(VENV)/bin/hsarnn ship $(TRAIN)/$$m --out models/$$m || exit 1; done
 

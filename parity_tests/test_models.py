@@ -69,9 +69,12 @@ def test_steps_match(artifact, data, dtype, record):
         actual = rust.step(images[t].numpy(), joints[t].numpy(), "full", normalized=True)
     for quantity, exp, f32_tol in [
         ("joints", expected.joints[0], 1e-5),
-        ("points", expected.points[0], 1e-5),
+        # the predicted points and image come from the state, which integrates the encoded points' f32 error (below):
+        # a near-tie in a feature map moves an encoded point by 1e-4 in torch's f32 as in ours, and the shipped
+        # SARNNST's predicted points then differ from f64 by 4e-6 in torch's own f32 on the test images
+        ("points", expected.points[0], 1e-4),
         ("enc_points", expected.enc_points[0], 1e-4),  # keypoints: the 1e-4 softmax amplifies f32 rounding
-        ("image", expected.image[0], 1e-5),
+        ("image", expected.image[0], 1e-4),
     ]:
         exp = exp.numpy()
         # f64: any difference beyond rounding is a bug; f32: relative to the output's scale

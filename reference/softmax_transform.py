@@ -30,14 +30,17 @@ class SoftmaxTransform(nn.Module):
         # bins within that band of the value, which is a seventh of the bins at the defaults
         self.band = min(bins, 2 * math.ceil(8.0 * sigma / self.bin_width) + 1)
 
-    def centres(self, like: torch.Tensor) -> torch.Tensor:
-        """Bin centres low + (i + 0.5) * width, computed in the working dtype."""
-        index = torch.arange(self.bins, dtype=like.dtype, device=like.device)
-        return self.low + (index + 0.5) * self.bin_width
+    def centres(self, like: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
+        """Bin centres low + (i + 0.5) * width, of every bin or of the bins at `index`, in the working dtype."""
+        if index is None:
+            index = torch.arange(self.bins, device=like.device)
+        return self.low + (index.to(like.dtype) + 0.5) * self.bin_width
 
-    def target_logits(self, values: torch.Tensor) -> torch.Tensor:
-        """(..., D) normalised values -> (..., D, bins) logits whose softmax is the target."""
-        return -((self.centres(values) - values.unsqueeze(-1)) ** 2) / (2.0 * self.sigma**2)
+    def target_logits(self, values: torch.Tensor, centres: torch.Tensor | None = None) -> torch.Tensor:
+        """(..., D) normalised values -> (..., D, bins) logits whose softmax is the target (over `centres`, (..., D, n),
+        when given: the loss's band)."""
+        centres = self.centres(values) if centres is None else centres
+        return -((centres - values.unsqueeze(-1)) ** 2) / (2.0 * self.sigma**2)
 
     def encode(self, values: torch.Tensor) -> torch.Tensor:
         """(..., D) -> (..., D, bins) target distributions."""
@@ -54,9 +57,8 @@ class SoftmaxTransform(nn.Module):
         nearest = ((values - self.low) / self.bin_width).floor().long()
         first = (nearest - self.band // 2).clamp(0, self.bins - self.band)
         index = first.unsqueeze(-1) + torch.arange(self.band, device=values.device)
-        centres = self.low + (index.to(values.dtype) + 0.5) * self.bin_width
         with torch.no_grad():
-            log_target = torch.log_softmax(-((centres - values.unsqueeze(-1)) ** 2) / (2.0 * self.sigma**2), dim=-1)
+            log_target = torch.log_softmax(self.target_logits(values, self.centres(values, index)), dim=-1)
             target = log_target.exp()
         kl = (target * (log_target - logits.gather(-1, index))).sum(-1) + torch.logsumexp(logits, dim=-1)
         return kl.mean()

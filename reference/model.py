@@ -3,6 +3,7 @@ built from the parts in `layers`, `cores` and `softmax_transform`."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -168,6 +169,17 @@ class DPLModel(nn.Module):
         pred_image = self.decode_image(points, self.encode_features(image)) if with_image else None
         distribution = torch.softmax(joint_out, dim=-1) if self.softmax_transform is not None else None
         return StepOutput(self.decode_joints(joint_out), points, enc_points, pred_image, distribution, state)
+
+
+def joint_mask(joints: Sequence[int] | None, dim: int, what: str, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """(dim,) ones at the named joint indices (None: every joint), zeros elsewhere: which joints a feedback share
+    applies to. An index outside [0, dim) is an error naming `what`."""
+    if joints is None:
+        return torch.ones(dim, dtype=dtype)
+    for index in joints:
+        if not 0 <= index < dim:
+            raise ValueError(f"{what} {index} is not among the {dim} joints")
+    return torch.zeros(dim, dtype=dtype).index_fill_(0, torch.tensor(list(joints), dtype=torch.long), 1.0)
 
 
 def eipl_init(model: nn.Module) -> None:

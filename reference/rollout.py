@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .model import DPLModel
+from .model import DPLModel, joint_mask
 
 
 @dataclass
@@ -31,12 +31,7 @@ def rollout(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, feedbac
     """
     state = None
     previous = joints[:, 0]
-    share = torch.full(joints.shape[-1:], feedback, dtype=joints.dtype)
-    if fed_joints is not None:
-        for index in fed_joints:
-            if not 0 <= index < joints.shape[-1]:
-                raise ValueError(f"rollout: fed joint {index} is not among the {joints.shape[-1]} joints")
-        share = torch.zeros_like(share).index_fill_(0, torch.tensor(fed_joints, dtype=torch.long), feedback)
+    share = feedback * joint_mask(fed_joints, joints.shape[-1], "rollout: fed joint", joints.dtype)
     outs = []
     for t in range(joints.shape[1]):
         x = joints[:, t] if t == 0 else share * previous + (1.0 - share) * joints[:, t]

@@ -32,7 +32,7 @@ from .augment import augment, noisy_joints
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .durable import write_atomically
-from .model import DPLModel, SequenceOutput, eipl_init
+from .model import DPLModel, SequenceOutput, eipl_init, joint_mask
 
 CHECKPOINT_FORMAT = "hsarnn-checkpoint-1"
 
@@ -315,8 +315,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
            closed_loop: ClosedLoopCheck | None, validation: Dataset | None) -> TrainResult:
     dataset = data if isinstance(data, Dataset) else load_dataset(data)
     n, steps, d = dataset.shape
-    if any(i >= d for i in cfg.feedback_joints):
-        raise ValueError(f"TrainConfig.feedback_joints: {list(cfg.feedback_joints)} names a joint beyond the dataset's {d}")
+    fed = joint_mask(cfg.feedback_joints or None, d, "TrainConfig.feedback_joints: joint")  # () feeds back all
     for name, part in (("dataset", dataset), ("validation data", validation)):
         if part is None:
             continue
@@ -404,8 +403,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(epoch, cfg)
         share = feedback_share(epoch, cfg)
-        feedback = share if not cfg.feedback_joints else torch.zeros(d).index_fill_(
-            0, torch.tensor(cfg.feedback_joints), share).to(device)
+        feedback = (share * fed).to(device) if cfg.feedback_joints else share
         sums = {"image_loss": 0.0, "joint_loss": 0.0, "point_loss": 0.0, "loss": 0.0}
         length = min(cfg.window, steps) if cfg.window else steps
         pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]

@@ -32,7 +32,7 @@ def _train(args: argparse.Namespace) -> None:
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
-                 feedback_joints=None if args.feedback_joints is None else _indices(args.feedback_joints),
+                 feedback_joints=None if args.feedback_joints is None else _fed_joints(args.feedback_joints),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies,
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
@@ -93,6 +93,14 @@ def _indices(text: str) -> tuple[int, ...]:
         return tuple(int(i) for i in text.split(",") if i.strip())
     except ValueError:
         raise ValueError(f"joint indices: {text!r} is not a comma-separated list of integers") from None
+
+
+def _fed_joints(text: str) -> tuple[int, ...]:
+    """--feedback-joints: at least one index; TrainConfig reads none as every joint, which "" must not mean."""
+    joints = _indices(text)
+    if not joints:
+        raise ValueError("--feedback-joints: names no joint (leave it out to feed back every joint)")
+    return joints
 
 
 def _warn_if_recorded_on_another_arm(meta: dict, path: Path) -> None:

@@ -323,6 +323,15 @@ def test_feedback_of_named_joints_only_feeds_those(tiny_data, tmp_path):
               progress=False)
 
 
+def test_cli_feedback_joints_must_name_one(tiny_data, tmp_path, capsys):
+    from reference.data import save_dataset
+
+    save_dataset(tiny_data, tmp_path / "data")
+    assert main(["train", "--model", "sarnnst", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"),
+                 "--epochs", "1", "--feedback", "1", "--feedback-joints", ""]) == 2
+    assert "--feedback-joints: names no joint" in capsys.readouterr().err
+
+
 def test_learning_rate_schedule_is_a_cosine_fixed_in_epochs():
     cfg = TrainConfig(lr=2e-3, lr_decay_start=10, lr_decay_epochs=4, lr_final_factor=0.25)
     # cosine from 2e-3 to 5e-4: the midpoint is their mean, and it stays at the end after the decay

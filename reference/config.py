@@ -157,6 +157,10 @@ class TrainConfig:
     # (what the closed loop needs) get that many more updates. The image loss is not taken while frozen.
     freeze_vision_after: int = 0
     cache_copies: int = 8
+    # An artifact (.safetensors) whose position encoder, image encoder and image decoder the run starts from and
+    # keeps frozen from epoch 0: the core and heads train alone on its attention points ('': the model's own vision,
+    # trained). Vision does not depend on the joint head, so an ST model can borrow an MSE model's.
+    vision_from: str = ""
     # "eipl": xavier-uniform conv, conv-transpose and linear weights, zero biases, LSTM input weights xavier and
     # recurrent weights orthogonal; "torch": PyTorch's defaults
     init: Literal["eipl", "torch"] = "eipl"

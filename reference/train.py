@@ -116,6 +116,26 @@ def point_cache(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, cfg
     return torch.stack(copies)
 
 
+VISION_PARTS = ("pos_encoder.", "im_encoder.", "decoder_image.")
+
+
+def borrow_vision(model: DPLModel, artifact_path: str | os.PathLike) -> None:
+    """Copies the position encoder, image encoder and image decoder of the artifact into `model`
+    (TrainConfig.vision_from). Their shapes and the attention's constants must be the model's."""
+    from .artifact import load_artifact
+
+    source = load_artifact(artifact_path).model
+    for field in ("k_points", "image_size", "temperature", "heatmap_size", "leaky_slope"):
+        if getattr(source.config, field) != getattr(model.config, field):
+            raise ValueError(f"TrainConfig.vision_from: {artifact_path}: {field} is {getattr(source.config, field)!r}, "
+                             f"the model's {getattr(model.config, field)!r}")
+    borrowed = source.state_dict()
+    with torch.no_grad():
+        for name, tensor in model.state_dict().items():
+            if name.startswith(VISION_PARTS):
+                tensor.copy_(borrowed[name])
+
+
 def weighted_loss(parts: dict[str, torch.Tensor], cfg: TrainConfig, ramp: float) -> torch.Tensor:
     """EIPL's sum: image, joint and point losses by their weights, the point term ramped in."""
     return (cfg.image_loss_weight * parts["image_loss"] + cfg.joint_loss_weight * parts["joint_loss"]
@@ -361,6 +381,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         optimizer.load_state_dict(ckpt["optimizer"])
         start_epoch = ckpt["epoch"]
         best = ckpt.get("best")
+    elif cfg.vision_from:
+        borrow_vision(model, cfg.vision_from)
     if rank == 0:
         (run.root / "run.json").write_text(json.dumps({"model": dataclasses.asdict(model_config), "train": dataclasses.asdict(cfg),
                                                       "data": dataset.meta, "shape": [n, steps, d]}, indent=2) + "\n")
@@ -387,8 +409,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                       "model": model.state_dict(), "optimizer": optimizer.state_dict(), "best": best}, run.checkpoint)
         plot_loss_curve(run.metrics, run.loss_curve)
 
-    if cfg.freeze_vision_after and world > 1:
-        raise ValueError("TrainConfig.freeze_vision_after: not supported with several processes")
+    if (cfg.freeze_vision_after or cfg.vision_from) and world > 1:
+        raise ValueError("TrainConfig.freeze_vision_after, vision_from: not supported with several processes")
     cache = None  # the frozen encoder's points (point_cache), made when freezing starts
     bar = tqdm(range(start_epoch, cfg.epochs), initial=start_epoch, total=cfg.epochs, desc=model_config.name,
                disable=not progress or rank != 0, unit="epoch", dynamic_ncols=True)
@@ -409,7 +431,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
         pieces = [pieces[k] for k in torch.randperm(len(pieces), generator=gen)] if cfg.window else pieces
         batches = [pieces[i:i + cfg.batch_size] for i in range(0, len(pieces), cfg.batch_size)]
-        frozen = 0 < cfg.freeze_vision_after <= epoch
+        frozen = bool(cfg.vision_from) or 0 < cfg.freeze_vision_after <= epoch
         if frozen and cache is None:
             cache = point_cache(model, images_all, joints_all, cfg, device)
         frames = 0

@@ -33,7 +33,7 @@ def _train(args: argparse.Namespace) -> None:
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
                  feedback_joints=None if args.feedback_joints is None else _fed_joints(args.feedback_joints),
-                 freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies,
+                 freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
     check = None
@@ -294,6 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--freeze-vision-after", type=int, help="from this epoch on, train only the core and heads on "
                    "cached attention points of augmented copies (0: never); may be set on --resume at or after the "
                    "checkpoint's epoch")
+    p.add_argument("--vision-from", metavar="ARTIFACT", help="start from this artifact's position encoder, image encoder "
+                   "and image decoder and keep them frozen from epoch 0 (only the core and heads train)")
     p.add_argument("--cache-copies", type=int, help="augmented copies of each sequence encoded for the frozen phase")
     p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
     p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints (default: the preset's)")

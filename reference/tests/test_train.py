@@ -353,3 +353,32 @@ def test_a_decay_switched_on_at_resume_equals_one_set_from_the_start(tiny_data, 
     with pytest.raises(CheckpointError, match="lr_decay_start"):  # a decay before the checkpoint would rewrite it
         train(_config("sarnn"), tiny_data, tmp_path / "run",
               TrainConfig(**{**decayed.__dict__, "epochs": 10, "lr_decay_start": 2}), resume=True, progress=False)
+
+
+def test_borrowed_vision_is_the_sources_and_stays_frozen(tiny_data, tmp_path):
+    from reference.artifact import export_checkpoint
+    from reference.train import VISION_PARTS
+
+    donor = train(_config("sarnn"), tiny_data, tmp_path / "donor", SHORT, progress=False)
+    export_checkpoint(load_checkpoint(tmp_path / "donor" / "checkpoint"), tmp_path / "donor.safetensors")
+    cfg = TrainConfig(**{**SHORT.__dict__, "vision_from": str(tmp_path / "donor.safetensors")})
+    borrower = train(_config("sarnnst"), tiny_data, tmp_path / "st", cfg, progress=False)
+    fresh = train(_config("sarnnst"), tiny_data, tmp_path / "fresh", SHORT, progress=False)
+    given, got, own = _weights(donor.model), _weights(borrower.model), _weights(fresh.model)
+    vision = [k for k in got if k.startswith(VISION_PARTS)]
+    assert len(vision) == 18  # weight and bias of 3 + 3 convs and 3 transposed convs
+    for k in vision:
+        assert torch.equal(got[k], given[k]), f"{k}: not the donor's, or trained"
+    assert all(json.loads(line)["vision_frozen"] for line in (tmp_path / "st" / "metrics.jsonl").read_text().splitlines())
+    assert not torch.equal(got["joint_head.0.weight"], own["joint_head.0.weight"])  # the core and heads trained
+
+
+def test_borrowed_vision_of_another_shape_is_refused(tiny_data, tmp_path):
+    from reference.artifact import save_artifact
+    from reference.model import DPLModel
+
+    path = tmp_path / "three_points.safetensors"
+    save_artifact(DPLModel(named_config("sarnn", image_size=(24, 24), k_points=3)), tiny_data.joint_bounds, path)
+    with pytest.raises(ValueError, match="three_points.safetensors: k_points is 3"):
+        train(_config("sarnnst"), tiny_data, tmp_path / "st",
+              TrainConfig(**{**SHORT.__dict__, "vision_from": str(path)}), progress=False)

@@ -60,14 +60,15 @@ def feedback_share(epoch: int, cfg: TrainConfig) -> float:
 
 
 def point_loss_ramp(epoch: int, ramp_epochs: int) -> float:
-    """EIPL's "s" curve: the point loss weight rises from 0 to 1 over `ramp_epochs` epochs."""
+    """EIPL's "s" curve (eipl/utils/callback.py, LossScheduler): t - sin(2 pi t) / (2 pi) at t = epoch / (ramp_epochs - 1),
+    from 0 to 1 over `ramp_epochs` epochs, then 1. EIPL counts calls (one per batch, training and test) where this
+    counts epochs."""
     if epoch >= ramp_epochs:
         return 1.0
     if ramp_epochs == 1:
         return 0.0
-    x = np.linspace(-1.0, 1.0, ramp_epochs)
-    curve = 1.0 / (1.0 + np.exp(-10.0 * x))
-    return float((curve[epoch] - curve[0]) / (curve[-1] - curve[0]))
+    t = epoch / (ramp_epochs - 1)
+    return t - math.sin(2.0 * math.pi * t) / (2.0 * math.pi)
 
 
 def window_starts(steps: int, length: int, gen: torch.Generator) -> list[int]:

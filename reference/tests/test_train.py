@@ -1,4 +1,5 @@
 import json
+import math
 
 import pytest
 import torch
@@ -81,10 +82,12 @@ def test_resume_refuses_a_different_config(tiny_data, tmp_path):
 
 
 def test_point_loss_ramp_is_eipl_s_curve():
-    values = [point_loss_ramp(e, 100) for e in range(100)]
-    assert values[0] == 0.0 and values[-1] == pytest.approx(1.0) and point_loss_ramp(100, 100) == 1.0
+    # EIPL's LossScheduler(decay_end=5, curve_name="s") gives t - sin(2 pi t) / (2 pi) at t = 0, 1/4, 1/2, 3/4, 1
+    expected = [0.0, 0.25 - 1 / (2 * math.pi), 0.5, 0.75 + 1 / (2 * math.pi), 1.0]
+    assert [point_loss_ramp(e, 5) for e in range(5)] == pytest.approx(expected, abs=1e-15)
+    assert point_loss_ramp(5, 5) == point_loss_ramp(10**6, 5) == 1.0 and point_loss_ramp(0, 1) == 0.0
+    values = [point_loss_ramp(e, 100) for e in range(101)]
     assert all(b >= a for a, b in zip(values, values[1:]))
-    assert values[50] == pytest.approx(0.5, abs=0.03)  # symmetric sigmoid: half way at the middle
 
 
 def test_presets():

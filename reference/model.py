@@ -131,23 +131,23 @@ class DPLModel(nn.Module):
             joints = at_least_float32(joints)
             if state is None:
                 state = self.initial_state(n, joints)
-            points_hidden, joints_hidden = [], []
             share = torch.as_tensor(feedback, dtype=joints.dtype, device=joints.device)
             feeding = bool(share.any())
+            # fed back, each step's heads run anyway (their decoded guess is the next input), so their outputs are
+            # kept; teacher forced, the heads run once, batched over time
+            outputs = []
             x = joints[:, 0]
             for i in range(t):
                 hp, hj, state = self.core(enc_points[:, i].to(joints.dtype), x, state)
-                points_hidden.append(hp)
-                joints_hidden.append(hj)
+                outputs.append(self.heads(hp, hj) if feeding else (hp, hj))
                 if i + 1 < t:
                     x = joints[:, i + 1]
                     if feeding:
-                        with torch.no_grad():
-                            guess = self.decode_joints(self.heads(hp, hj)[0])
-                        x = torch.lerp(x, guess, share)
+                        x = torch.lerp(x, self.decode_joints(outputs[-1][0].detach()), share)
             if not heads:
                 return None, None, state
-            joint_out, dec = self.heads(torch.stack(points_hidden, dim=1), torch.stack(joints_hidden, dim=1))
+            first, second = (torch.stack(parts, dim=1) for parts in zip(*outputs))
+            joint_out, dec = (first, second) if feeding else self.heads(first, second)
         return joint_out, dec, state
 
     def warm_state(self, images: torch.Tensor, joints: torch.Tensor, state: State | None = None) -> State:

@@ -59,7 +59,8 @@ def training_record(run_dir: str | os.PathLike) -> dict:
             "data": run["data"], "data_shape": run["shape"], "epochs": last["epoch"],
             "training_seconds": round(sum(r["seconds"] for r in rows), 1),
             "final_losses": {k: v for k, v in last.items() if k.endswith("_loss") or k == "loss"},
-            "closed_loop_checks": checks, "sessions": sessions}
+            "closed_loop_checks": checks, "sessions": sessions,
+            **({"vision_sha256": run["vision_sha256"]} if "vision_sha256" in run else {})}
 
 
 WEIGHTS = ("best", "latest", "checkpoint")

@@ -358,6 +358,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
     start_epoch = 0
     best: dict | None = None  # the closed-loop metrics of best.safetensors
+    vision_sha256 = None  # of the artifact the vision was borrowed from, when it was
     if resume and (run.checkpoint.exists() or _previous(run.checkpoint).exists()):
         ckpt = _load_latest_good(run.checkpoint)
         if ckpt["model_config"] != dataclasses.asdict(model_config):
@@ -382,11 +383,15 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         optimizer.load_state_dict(ckpt["optimizer"])
         start_epoch = ckpt["epoch"]
         best = ckpt.get("best")
+        vision_sha256 = ckpt.get("vision_sha256")
     elif cfg.vision_from:
         borrow_vision(model, cfg.vision_from)
+        vision_sha256 = hashlib.sha256(Path(cfg.vision_from).read_bytes()).hexdigest()
     if rank == 0:
         (run.root / "run.json").write_text(json.dumps({"model": dataclasses.asdict(model_config), "train": dataclasses.asdict(cfg),
-                                                      "data": dataset.meta, "shape": [n, steps, d]}, indent=2) + "\n")
+                                                      "data": dataset.meta, "shape": [n, steps, d],
+                                                      **({"vision_sha256": vision_sha256} if vision_sha256 else {})},
+                                                     indent=2) + "\n")
         _truncate_metrics(run.metrics, start_epoch)
 
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
@@ -407,7 +412,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             return
         _save_checkpoint({"format": CHECKPOINT_FORMAT, "epoch": epoch, "model_config": dataclasses.asdict(model_config),
                       "train_config": dataclasses.asdict(cfg), "joint_bounds": dataset.joint_bounds.tolist(),
-                      "model": model.state_dict(), "optimizer": optimizer.state_dict(), "best": best}, run.checkpoint)
+                      "model": model.state_dict(), "optimizer": optimizer.state_dict(), "best": best,
+                      "vision_sha256": vision_sha256}, run.checkpoint)
         plot_loss_curve(run.metrics, run.loss_curve)
 
     if (cfg.freeze_vision_after or cfg.vision_from) and world > 1:

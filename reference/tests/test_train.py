@@ -1,3 +1,4 @@
+import hashlib
 import json
 import math
 
@@ -374,6 +375,12 @@ def test_borrowed_vision_is_the_sources_and_stays_frozen(tiny_data, tmp_path):
         assert torch.equal(got[k], given[k]), f"{k}: not the donor's, or trained"
     assert all(json.loads(line)["vision_frozen"] for line in (tmp_path / "st" / "metrics.jsonl").read_text().splitlines())
     assert not torch.equal(got["joint_head.0.weight"], own["joint_head.0.weight"])  # the core and heads trained
+    donor_sha = hashlib.sha256((tmp_path / "donor.safetensors").read_bytes()).hexdigest()
+    assert json.loads((tmp_path / "st" / "run.json").read_text())["vision_sha256"] == donor_sha
+    (tmp_path / "donor.safetensors").unlink()  # a resume needs only the checkpoint, and keeps the donor's hash
+    train(_config("sarnnst"), tiny_data, tmp_path / "st", TrainConfig(**{**cfg.__dict__, "epochs": 8}), resume=True,
+          progress=False)
+    assert json.loads((tmp_path / "st" / "run.json").read_text())["vision_sha256"] == donor_sha
 
 
 def test_borrowed_vision_of_another_shape_is_refused(tiny_data, tmp_path):

@@ -55,27 +55,35 @@ demo: setup
 	$(VENV)/bin/hsarnn eval --model models/hsarnnst.safetensors --speed 3 --trials 2 --out $(DEMO)/eval
 	$(VENV)/bin/hsarnn analyze --trajectories $(DEMO)/eval/trajectories --out $(DEMO)/analysis
 
-# The four shipped models (models/*.safetensors, records in models/*.json): the demonstrations, then the
-# four trainings side by side with one thread each (a little more throughput on 2 cores than one after
-# another), each ending with its best weights by closed-loop success copied to models/. EPOCHS is the
-# length of the run, FREEZE the epoch from which only the core and heads train, DECAY the epoch from which the
-# learning rate falls to a tenth over 3000 epochs, FEEDBACK the epoch from which the ST models train on half their
-# own predictions as joint input (scheduled sampling; README, "Training");
-# an interrupted run resumes from its checkpoint (models/README.md: going on from the shipped runs).
+# The four shipped models (models/*.safetensors, records in models/*.json): the demonstrations, HSARNN's vision
+# phase (FREEZE epochs, both cores), then the four trainings side by side with one thread each, SARNN, SARNNST
+# and HSARNNST on HSARNN's vision, frozen (--vision-from; their own attention collapses: README, "The ladder",
+# fourth sitting), each ending with its best weights by closed-loop success in its run directory (`hsarnn ship`
+# copies them to models/). EPOCHS is the length of the runs, DECAY (MSE models) and ST_DECAY the epoch from which
+# the learning rate falls to a tenth (over 3000 and 1500 epochs), FEEDBACK the epoch from which the ST models
+# train on half their own predictions as joint input (scheduled sampling; README, "Training"); an interrupted run
+# resumes from its checkpoint (models/README.md: going on from the shipped runs).
 TRAIN   := runs/models
 MODELS  := sarnn hsarnn sarnnst hsarnnst
 EPOCHS  ?= 8000
-FREEZE  ?= 200
-DECAY   ?= 5000
-FEEDBACK ?= 5000
-RECIPE  := --preset paper --threads 1 --image-loss-share 0.25 --joint-noise 0.1 --window 50 --burn-in 10 \
-           --batch-size 4 --lr 3e-3 --freeze-vision-after $(FREEZE) --lr-decay-start $(DECAY) --lr-decay-epochs 3000 \
+FREEZE  ?= 150
+DECAY   ?= 4000
+ST_DECAY ?= 2500
+FEEDBACK ?= 1500
+VISION  := $(TRAIN)/hsarnn_vision.safetensors
+RECIPE  := --preset paper --image-loss-share 0.25 --joint-noise 0.1 --window 50 --burn-in 10 --batch-size 4 --lr 3e-3 \
            --eval-every 250 --eval-speeds 1 --eval-trials 2
+MSE_RECIPE := --lr-decay-start $(DECAY) --lr-decay-epochs 3000
+ST_RECIPE  := --lr-decay-start $(ST_DECAY) --lr-decay-epochs 1500 --feedback 0.5 --feedback-start $(FEEDBACK) --feedback-ramp 200
 models: setup
 	@test -f $(TRAIN)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(TRAIN)/data --jitter 0.003
+	@test -f $(VISION) || { $(VENV)/bin/hsarnn train --model hsarnn --data $(TRAIN)/data --out $(TRAIN)/hsarnn $(RECIPE) \
+	    $(MSE_RECIPE) --freeze-vision-after $(FREEZE) --threads 2 --epochs $(FREEZE) --resume > $(TRAIN)/hsarnn_vision.log 2>&1 \
+	  && $(VENV)/bin/hsarnn export $(TRAIN)/hsarnn/checkpoint --out $(VISION); }
 	pids=; for m in $(MODELS); do \
-	  OMP_NUM_THREADS=1 $(VENV)/bin/hsarnn train --model $$m --data $(TRAIN)/data --out $(TRAIN)/$$m \
-	    $(RECIPE) $$(case $$m in *st) echo --feedback 0.5 --feedback-start $(FEEDBACK) --feedback-ramp 200;; esac) \
+	  OMP_NUM_THREADS=1 $(VENV)/bin/hsarnn train --model $$m --data $(TRAIN)/data --out $(TRAIN)/$$m $(RECIPE) --threads 1 \
+	    $$(case $$m in hsarnn) echo $(MSE_RECIPE) --freeze-vision-after $(FREEZE);; sarnn) echo $(MSE_RECIPE) --vision-from $(VISION);; \
+	                   *st) echo $(ST_RECIPE) --vision-from $(VISION);; esac) \
 	    --epochs $(EPOCHS) --resume > $(TRAIN)/$$m.log 2>&1 & pids="$$pids $$!"; \
 	done; for p in $$pids; do wait $$p || { tail -n 5 $(TRAIN)/*.log; exit 1; }; done
 	for m in $(MODELS); do $(VENV)/bin/hsarnn ship $(TRAIN)/$$m --out models/$$m || exit 1; done

@@ -133,21 +133,22 @@ class DPLModel(nn.Module):
                 state = self.initial_state(n, joints)
             share = torch.as_tensor(feedback, dtype=joints.dtype, device=joints.device)
             feeding = bool(share.any())
-            # fed back, each step's heads run anyway (their decoded guess is the next input), so their outputs are
-            # kept; teacher forced, the heads run once, batched over time
-            outputs = []
+            # fed back, each step's heads run anyway (their decoded guess is the next input), so per step their outputs
+            # (joint head output, points) are kept; teacher forced, the core's (points, joints features), for the heads
+            # to run once, batched over time
+            per_step = []
             x = joints[:, 0]
             for i in range(t):
                 hp, hj, state = self.core(enc_points[:, i].to(joints.dtype), x, state)
-                outputs.append(self.heads(hp, hj) if feeding else (hp, hj))
+                per_step.append(self.heads(hp, hj) if feeding else (hp, hj))
                 if i + 1 < t:
                     x = joints[:, i + 1]
                     if feeding:
-                        x = torch.lerp(x, self.decode_joints(outputs[-1][0].detach()), share)
+                        x = torch.lerp(x, self.decode_joints(per_step[-1][0].detach()), share)
             if not heads:
                 return None, None, state
-            first, second = (torch.stack(parts, dim=1) for parts in zip(*outputs))
-            joint_out, dec = (first, second) if feeding else self.heads(first, second)
+            stacked = [torch.stack(parts, dim=1) for parts in zip(*per_step)]
+            joint_out, dec = stacked if feeding else self.heads(*stacked)
         return joint_out, dec, state
 
     def warm_state(self, images: torch.Tensor, joints: torch.Tensor, state: State | None = None) -> State:

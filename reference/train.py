@@ -120,9 +120,10 @@ def point_cache(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, cfg
 VISION_PARTS = ("pos_encoder.", "im_encoder.", "decoder_image.")
 
 
-def borrow_vision(model: DPLModel, artifact_path: str | os.PathLike) -> None:
+def borrow_vision(model: DPLModel, artifact_path: str | os.PathLike) -> str:
     """Copies the position encoder, image encoder and image decoder of the artifact into `model`
-    (TrainConfig.vision_from). Their shapes and the attention's constants must be the model's."""
+    (TrainConfig.vision_from) and returns the artifact's SHA-256, the record of where they came from. Their shapes
+    and the attention's constants must be the model's."""
     from .artifact import load_artifact
 
     source = load_artifact(artifact_path).model
@@ -135,6 +136,7 @@ def borrow_vision(model: DPLModel, artifact_path: str | os.PathLike) -> None:
         for name, tensor in model.state_dict().items():
             if name.startswith(VISION_PARTS):
                 tensor.copy_(borrowed[name])
+    return hashlib.sha256(Path(artifact_path).read_bytes()).hexdigest()
 
 
 def weighted_loss(parts: dict[str, torch.Tensor], cfg: TrainConfig, ramp: float) -> torch.Tensor:
@@ -385,8 +387,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         best = ckpt.get("best")
         vision_sha256 = ckpt.get("vision_sha256")
     elif cfg.vision_from:
-        borrow_vision(model, cfg.vision_from)
-        vision_sha256 = hashlib.sha256(Path(cfg.vision_from).read_bytes()).hexdigest()
+        vision_sha256 = borrow_vision(model, cfg.vision_from)
     if rank == 0:
         (run.root / "run.json").write_text(json.dumps({"model": dataclasses.asdict(model_config), "train": dataclasses.asdict(cfg),
                                                       "data": dataset.meta, "shape": [n, steps, d],

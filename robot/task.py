@@ -1,10 +1,17 @@
 """The Sport Stacking task: the scene, the servos, the grasp rule and the
 success rule behind one small interface (reset, observe, command, advance).
 
-Grasping uses an attachment rule, not friction alone: when the gripper has
-closed to within 3 mm of a cup's wall with the hand frame inside that cup's
-top band and on its axis (within 12 mm), the cup is welded to the hand; it is
-let go when the fingers open 4 mm beyond the wall. "The wall" is the one the
+Grasping uses an attachment rule, not friction alone: when the gripper,
+commanded to close (its command narrower than its opening and at least 1 mm
+narrower than fully open), has closed to
+within 3 mm of a cup's wall with the hand frame inside that cup's top band and
+on its axis (within 12 mm), the cup is welded to the hand; it is let go when
+the fingers open 4 mm beyond the wall. Without the command's condition (until
+2026-12-16) an open hand, fingers commanded wide, took a cup whenever its
+offset put the wall within 3 mm of a finger: after a release, while the
+fingers were still opening and the hand rose off the axis, the rule took the
+cup back (at 3x, where the fingers open in 6 control periods instead of 2, 22
+of 34 attachments of the shipped models were such). "The wall" is the one the
 fingers meet: with the hand off the axis by d along the fingers' line, the
 far finger touches the wall at radius + d and the fingers stall there (the
 nested cup cannot slide to centre itself), so the rule measures the opening
@@ -29,11 +36,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .scene import CAMERA, CUP_COLOURS, Layout, build_model, mujoco, reset
-from .servo import Servo, ServoConfig
+from .servo import ARM, Servo, ServoConfig
 
 GRASP_MARGIN = 0.003
 RELEASE_MARGIN = 0.004
 AXIS_TOLERANCE = 0.012
+CLOSING = 0.001  # a gripper command this close to fully open is an open hand's (a finger pressed out reads wider)
 
 
 @dataclass
@@ -112,6 +120,9 @@ class StackingTask:
             if opening > self._wall_distance(mouth, axis, tcp, fingers) + RELEASE_MARGIN:
                 self.data.eq_active[self.welds[self.held]] = 0
                 self.held = None
+            return
+        command = self.servo.target[ARM]
+        if not (command < opening and command < self.servo.upper[ARM] - CLOSING):  # held open, or opening
             return
         for i in range(self.cups):
             mouth, axis = self.cup_pose(i)

@@ -3,15 +3,14 @@ success rule behind one small interface (reset, observe, command, advance).
 
 Grasping uses an attachment rule, not friction alone: when the gripper,
 commanded to close (its command narrower than its opening and at least 1 mm
-narrower than fully open), has closed to
-within 3 mm of a cup's wall with the hand frame inside that cup's top band and
-on its axis (within 12 mm), the cup is welded to the hand; it is let go when
-the fingers open 4 mm beyond the wall. Without the command's condition (until
-2026-12-16) an open hand, fingers commanded wide, took a cup whenever its
-offset put the wall within 3 mm of a finger: after a release, while the
-fingers were still opening and the hand rose off the axis, the rule took the
-cup back (at 3x, where the fingers open in 6 control periods instead of 2, 22
-of 34 attachments of the shipped models were such). "The wall" is the one the
+narrower than fully open), has closed to within 3 mm of a cup's wall with the
+hand frame inside that cup's top band and on its axis (within 12 mm), the cup
+is welded to the hand; it is let go when the fingers open 4 mm beyond the
+wall. Without the command's condition (until 2026-12-16) an open hand took a
+cup whenever its offset put the wall within 3 mm of a finger: after a
+release, while the fingers were still opening and the hand rose off the axis,
+the rule took the cup back (at 3x, where the fingers open in 6 control
+periods instead of 2, 59 of 106 attachments of the shipped models were such). "The wall" is the one the
 fingers meet: with the hand off the axis by d along the fingers' line, the
 far finger touches the wall at radius + d and the fingers stall there (the
 nested cup cannot slide to centre itself), so the rule measures the opening

@@ -10,8 +10,8 @@ wall. Without the command's condition (until 2026-12-16) an open hand took a
 cup whenever its offset put the wall within 3 mm of a finger: after a
 release, while the fingers were still opening and the hand rose off the axis,
 the rule took the cup back (at 3x, where the fingers open in 6 control
-periods instead of 2, 59 of 106 attachments of the shipped models were such). "The wall" is the one the
-fingers meet: with the hand off the axis by d along the fingers' line, the
+periods instead of 2, 59 of 106 attachments of the shipped models were
+such). "The wall" is the one the fingers meet: with the hand off the axis by d along the fingers' line, the
 far finger touches the wall at radius + d and the fingers stall there (the
 nested cup cannot slide to centre itself), so the rule measures the opening
 against radius + d. Measured against the radius alone, an offset above 3 mm
@@ -124,13 +124,21 @@ class StackingTask:
         if not (command < opening and command < self.servo.upper[ARM] - CLOSING):  # held open, or opening
             return
         for i in range(self.cups):
-            mouth, axis = self.cup_pose(i)
-            height = float(np.dot(tcp - mouth, axis))
-            off_axis = np.linalg.norm((tcp - mouth) - height * axis)
-            in_band = self.layout.cup.height - 0.035 < height < self.layout.cup.height
-            if in_band and off_axis < AXIS_TOLERANCE and opening < self._wall_distance(mouth, axis, tcp, fingers) + GRASP_MARGIN:
+            if self._within_grasp(i):
                 self._attach(i)
                 return
+
+    def _within_grasp(self, i: int) -> bool:
+        """Where the fingers are, cup i could be taken: the hand frame inside its top band, on its axis, and the
+        fingers within GRASP_MARGIN of its wall (the rule's geometry; whether they close is the command's part)."""
+        opening = self.data.qpos[self.finger]
+        tcp = self.data.xpos[self.tcp]
+        fingers = self.data.xmat[self.hand].reshape(3, 3)[:, 1]
+        mouth, axis = self.cup_pose(i)
+        height = float(np.dot(tcp - mouth, axis))
+        off_axis = np.linalg.norm((tcp - mouth) - height * axis)
+        in_band = self.layout.cup.height - 0.035 < height < self.layout.cup.height
+        return bool(in_band and off_axis < AXIS_TOLERANCE and opening < self._wall_distance(mouth, axis, tcp, fingers) + GRASP_MARGIN)
 
     def _wall_distance(self, mouth: np.ndarray, axis: np.ndarray, tcp: np.ndarray, fingers: np.ndarray) -> float:
         """How far from the hand's centre the fingers meet the cup's wall: its radius at the hand's height plus

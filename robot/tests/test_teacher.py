@@ -129,7 +129,7 @@ def test_an_open_hand_grasps_nothing(task, demo_c):
     wall (checked here, so the rule's command condition is what refuses it) and takes no cup; the same motion with
     the lesson's own gripper commands takes the first."""
     from robot.scene import cup_qpos
-    from robot.task import GRASP_MARGIN
+    from robot.servo import ARM
 
     def replay(open_hand: bool) -> bool:
         task.reset("C", HOME)
@@ -137,16 +137,9 @@ def test_an_open_hand_grasps_nothing(task, demo_c):
             task.data.qpos[cup_qpos(task.model, i).start] += 0.009
         within_reach = False
         for command in demo_c.joints[1:]:
-            task.command(np.r_[command[:7], 0.04] if open_hand else command, 0.1)
+            task.command(np.r_[command[:ARM], task.servo.upper[ARM]] if open_hand else command, 0.1)
             task.advance(0.1)
-            tcp, fingers = task.data.xpos[task.tcp], task.data.xmat[task.hand].reshape(3, 3)[:, 1]
-            for i in range(task.cups):
-                mouth, axis = task.cup_pose(i)
-                height = float(np.dot(tcp - mouth, axis))
-                on_axis = np.linalg.norm((tcp - mouth) - height * axis) < 0.012
-                in_band = task.layout.cup.height - 0.035 < height < task.layout.cup.height
-                wall = task._wall_distance(mouth, axis, tcp, fingers)
-                within_reach |= bool(in_band and on_axis and task.data.qpos[task.finger] < wall + GRASP_MARGIN)
+            within_reach |= any(task._within_grasp(i) for i in range(task.cups))
         return within_reach
 
     assert replay(open_hand=True), "the open hand never came within the grasp distance: the test shows nothing"

@@ -161,6 +161,9 @@ class TrainConfig:
     # keeps frozen from epoch 0: the core and heads train alone on its attention points ('': the model's own vision,
     # trained). Vision does not depend on the joint head, so an ST model can borrow an MSE model's.
     vision_from: str = ""
+    # An artifact of the same model whose weights, all of them, the run starts from: a fine-tune (the optimiser
+    # starts afresh). '' starts from the initialisation. With vision_from as well, the vision is then the donor's.
+    init_from: str = ""
     # "eipl": xavier-uniform conv, conv-transpose and linear weights, zero biases, LSTM input weights xavier and
     # recurrent weights orthogonal; "torch": PyTorch's defaults
     init: Literal["eipl", "torch"] = "eipl"

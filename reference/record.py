@@ -60,7 +60,7 @@ def training_record(run_dir: str | os.PathLike) -> dict:
             "training_seconds": round(sum(r["seconds"] for r in rows), 1),
             "final_losses": {k: v for k, v in last.items() if k.endswith("_loss") or k == "loss"},
             "closed_loop_checks": checks, "sessions": sessions,
-            **({"vision_sha256": run["vision_sha256"]} if "vision_sha256" in run else {})}
+            **{key: run[key] for key in ("vision_sha256", "init_sha256") if key in run}}
 
 
 WEIGHTS = ("best", "latest", "checkpoint")

@@ -139,6 +139,20 @@ def borrow_vision(model: DPLModel, artifact_path: str | os.PathLike) -> str:
     return hashlib.sha256(Path(artifact_path).read_bytes()).hexdigest()
 
 
+def start_from(model: DPLModel, artifact_path: str | os.PathLike) -> str:
+    """Copies every weight of the artifact into `model` (TrainConfig.init_from) and returns the artifact's SHA-256.
+    The artifact's model config must be the model's."""
+    from .artifact import load_artifact
+
+    source = load_artifact(artifact_path).model
+    ours, theirs = dataclasses.asdict(model.config), dataclasses.asdict(source.config)
+    differ = sorted(k for k in ours if ours[k] != theirs.get(k))
+    if differ:
+        raise ValueError(f"TrainConfig.init_from: {artifact_path}: its model config differs in {differ}")
+    model.load_state_dict(source.state_dict())
+    return hashlib.sha256(Path(artifact_path).read_bytes()).hexdigest()
+
+
 def weighted_loss(parts: dict[str, torch.Tensor], cfg: TrainConfig, ramp: float) -> torch.Tensor:
     """EIPL's sum: image, joint and point losses by their weights, the point term ramped in."""
     return (cfg.image_loss_weight * parts["image_loss"] + cfg.joint_loss_weight * parts["joint_loss"]
@@ -361,6 +375,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     start_epoch = 0
     best: dict | None = None  # the closed-loop metrics of best.safetensors
     vision_sha256 = None  # of the artifact the vision was borrowed from, when it was
+    init_sha256 = None  # of the artifact the weights started from, when they did
     if resume and (run.checkpoint.exists() or _previous(run.checkpoint).exists()):
         ckpt = _load_latest_good(run.checkpoint)
         if ckpt["model_config"] != dataclasses.asdict(model_config):
@@ -386,12 +401,17 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         start_epoch = ckpt["epoch"]
         best = ckpt.get("best")
         vision_sha256 = ckpt.get("vision_sha256")
-    elif cfg.vision_from:
-        vision_sha256 = borrow_vision(model, cfg.vision_from)
+        init_sha256 = ckpt.get("init_sha256")
+    else:
+        if cfg.init_from:
+            init_sha256 = start_from(model, cfg.init_from)
+        if cfg.vision_from:
+            vision_sha256 = borrow_vision(model, cfg.vision_from)
     if rank == 0:
         (run.root / "run.json").write_text(json.dumps({"model": dataclasses.asdict(model_config), "train": dataclasses.asdict(cfg),
                                                       "data": dataset.meta, "shape": [n, steps, d],
-                                                      **({"vision_sha256": vision_sha256} if vision_sha256 else {})},
+                                                      **({"vision_sha256": vision_sha256} if vision_sha256 else {}),
+                                                      **({"init_sha256": init_sha256} if init_sha256 else {})},
                                                      indent=2) + "\n")
         _truncate_metrics(run.metrics, start_epoch)
 
@@ -414,7 +434,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         _save_checkpoint({"format": CHECKPOINT_FORMAT, "epoch": epoch, "model_config": dataclasses.asdict(model_config),
                       "train_config": dataclasses.asdict(cfg), "joint_bounds": dataset.joint_bounds.tolist(),
                       "model": model.state_dict(), "optimizer": optimizer.state_dict(), "best": best,
-                      "vision_sha256": vision_sha256}, run.checkpoint)
+                      "vision_sha256": vision_sha256, "init_sha256": init_sha256}, run.checkpoint)
         plot_loss_curve(run.metrics, run.loss_curve)
 
     if (cfg.freeze_vision_after or cfg.vision_from) and world > 1:

@@ -34,6 +34,7 @@ def _train(args: argparse.Namespace) -> None:
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
                  feedback_joints=None if args.feedback_joints is None else _fed_joints(args.feedback_joints),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
+                 init_from=args.init_from,
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
     check = None
@@ -296,6 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "checkpoint's epoch")
     p.add_argument("--vision-from", metavar="ARTIFACT", help="start from this artifact's position encoder, image encoder "
                    "and image decoder and keep them frozen from epoch 0 (only the core and heads train)")
+    p.add_argument("--init-from", metavar="ARTIFACT", help="start from all of this artifact's weights (the same model), "
+                   "with a fresh optimiser: a fine-tune; with --vision-from, the vision is then the donor's")
     p.add_argument("--cache-copies", type=int, help="augmented copies of each sequence encoded for the frozen phase")
     p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
     p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints (default: the preset's)")

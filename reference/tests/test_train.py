@@ -392,3 +392,21 @@ def test_borrowed_vision_of_another_shape_is_refused(tiny_data, tmp_path):
     with pytest.raises(ValueError, match="three_points.safetensors: k_points is 3"):
         train(_config("sarnnst"), tiny_data, tmp_path / "st",
               TrainConfig(**{**SHORT.__dict__, "vision_from": str(path)}), progress=False)
+
+
+def test_a_fine_tune_starts_from_every_weight_of_the_artifact(tiny_data, tmp_path):
+    from reference.artifact import export_checkpoint
+
+    source = train(_config("hsarnn"), tiny_data, tmp_path / "source", SHORT, progress=False)
+    export_checkpoint(load_checkpoint(tmp_path / "source" / "checkpoint"), tmp_path / "source.safetensors")
+    # at lr 0 Adam moves nothing, so the run ends where it started: on the artifact's weights
+    still = TrainConfig(**{**SHORT.__dict__, "epochs": 1, "lr": 0.0, "init_from": str(tmp_path / "source.safetensors")})
+    tuned = train(_config("hsarnn"), tiny_data, tmp_path / "tuned", still, progress=False)
+    _assert_same_weights(_weights(tuned.model), _weights(source.model))
+    fresh = train(_config("hsarnn"), tiny_data, tmp_path / "fresh", TrainConfig(**{**still.__dict__, "init_from": ""}),
+                  progress=False)
+    assert not torch.equal(_weights(fresh.model)["joint_head.0.weight"], _weights(source.model)["joint_head.0.weight"])
+    sha = hashlib.sha256((tmp_path / "source.safetensors").read_bytes()).hexdigest()
+    assert json.loads((tmp_path / "tuned" / "run.json").read_text())["init_sha256"] == sha
+    with pytest.raises(ValueError, match=r"source.safetensors: its model config differs in \[.*'core'"):
+        train(_config("sarnn"), tiny_data, tmp_path / "other", still, progress=False)

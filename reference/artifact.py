@@ -37,9 +37,10 @@ class Artifact:
 
 
 def export_checkpoint(ckpt: dict, path: str | os.PathLike) -> DPLModel:
-    """Writes the artifact of a training checkpoint (reference.train.load_checkpoint) and returns its model."""
+    """Writes the artifact of a training checkpoint (reference.train.load_checkpoint) and returns its model: the
+    weights' moving average where the run kept one (TrainConfig.ema), else the weights."""
     model = DPLModel(ModelConfig.from_dict(ckpt["model_config"]))
-    model.load_state_dict(ckpt["model"])
+    model.load_state_dict(ckpt.get("ema") or ckpt["model"])
     save_artifact(model, np.asarray(ckpt["joint_bounds"], dtype=np.float32), path)
     return model
 

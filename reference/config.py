@@ -164,6 +164,10 @@ class TrainConfig:
     # An artifact of the same model whose weights, all of them, the run starts from: a fine-tune (the optimiser
     # starts afresh). '' starts from the initialisation. With vision_from as well, the vision is then the donor's.
     init_from: str = ""
+    # Decay per optimiser step of an exponential moving average of the weights (0: none). With it, the weights
+    # that leave the run (closed-loop checks, best.safetensors, latest.safetensors, an exported checkpoint) are
+    # the average's, while training goes on with its own.
+    ema: float = 0.0
     # "eipl": xavier-uniform conv, conv-transpose and linear weights, zero biases, LSTM input weights xavier and
     # recurrent weights orthogonal; "torch": PyTorch's defaults
     init: Literal["eipl", "torch"] = "eipl"
@@ -198,6 +202,8 @@ class TrainConfig:
         if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0 or self.feedback_start < 0 \
                 or any(i < 0 for i in self.feedback_joints):
             raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp or start)")
+        if not 0.0 <= self.ema < 1.0:
+            raise ValueError(f"TrainConfig.ema: {self.ema} is not in [0, 1)")
         if self.freeze_vision_after < 0 or self.cache_copies < 1:
             raise ValueError("TrainConfig: freeze_vision_after must be non-negative and cache_copies positive")
         if self.window < 0 or self.window == 1 or self.burn_in < 0:

@@ -376,6 +376,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     best: dict | None = None  # the closed-loop metrics of best.safetensors
     vision_sha256 = None  # of the artifact the vision was borrowed from, when it was
     init_sha256 = None  # of the artifact the weights started from, when they did
+    average = None  # the weights' moving average (TrainConfig.ema), when kept
     if resume and (run.checkpoint.exists() or _previous(run.checkpoint).exists()):
         ckpt = _load_latest_good(run.checkpoint)
         if ckpt["model_config"] != dataclasses.asdict(model_config):
@@ -402,6 +403,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         best = ckpt.get("best")
         vision_sha256 = ckpt.get("vision_sha256")
         init_sha256 = ckpt.get("init_sha256")
+        average = ckpt.get("ema")
     else:
         if cfg.init_from:
             init_sha256 = start_from(model, cfg.init_from)
@@ -415,6 +417,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                                                      indent=2) + "\n")
         _truncate_metrics(run.metrics, start_epoch)
 
+    if cfg.ema and average is None:
+        average = {k: v.detach().clone() for k, v in model.state_dict().items()}
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model.to(device=device, memory_format=memory_format)
     images_all = dataset.image_tensor()  # a channels-last view of the uint8 (N, T, H, W, 3) array
@@ -434,7 +438,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         _save_checkpoint({"format": CHECKPOINT_FORMAT, "epoch": epoch, "model_config": dataclasses.asdict(model_config),
                       "train_config": dataclasses.asdict(cfg), "joint_bounds": dataset.joint_bounds.tolist(),
                       "model": model.state_dict(), "optimizer": optimizer.state_dict(), "best": best,
-                      "vision_sha256": vision_sha256, "init_sha256": init_sha256}, run.checkpoint)
+                      "vision_sha256": vision_sha256, "init_sha256": init_sha256, "ema": average}, run.checkpoint)
         plot_loss_curve(run.metrics, run.loss_curve)
 
     if (cfg.freeze_vision_after or cfg.vision_from) and world > 1:
@@ -499,6 +503,11 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
+            if average is not None:
+                with torch.no_grad():
+                    for name, value in model.state_dict().items():
+                        if value.is_floating_point():
+                            average[name].lerp_(value.detach().to("cpu", average[name].dtype), 1.0 - cfg.ema)
             for key, value in parts.items():
                 sums[key] += value.item() / len(batches)
             sums["loss"] += loss.item() / len(batches)
@@ -514,7 +523,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         frames *= world
         evaluated = {}
         if closed_loop is not None and rank == 0 and ((epoch + 1) % closed_loop.every == 0 or epoch + 1 == cfg.epochs):
-            evaluated = _check_closed_loop(closed_loop, model, dataset.joint_bounds, run)
+            evaluated = _check_closed_loop(closed_loop, model, dataset.joint_bounds, run, average)
             if best is None or _score(evaluated) > _score(best):
                 best = {**evaluated, "epoch": epoch + 1}
                 os.replace(run.latest, run.best)
@@ -535,6 +544,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     if world > 1:
         dist.destroy_process_group()
     mean_seconds = float(np.mean(seconds)) if seconds else None
+    if average is not None:  # what leaves the run is the average
+        model.load_state_dict(average)
     return TrainResult(model.cpu(), run, len(seconds), mean_seconds, n * steps / mean_seconds if seconds else None, losses)
 
 
@@ -548,10 +559,15 @@ def _validation_losses(model: DPLModel, validation: Dataset, cfg: TrainConfig, r
     return {"val_loss": weighted_loss(parts, cfg, ramp).item(), **{f"val_{k}": v.item() for k, v in parts.items()}}
 
 
-def _check_closed_loop(check: ClosedLoopCheck, model: DPLModel, joint_bounds: np.ndarray, run: RunDir) -> dict[str, float]:
-    """The current weights as latest.safetensors (float32, whatever the training device), judged by the check."""
+def _check_closed_loop(check: ClosedLoopCheck, model: DPLModel, joint_bounds: np.ndarray, run: RunDir,
+                       average: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
+    """The current weights (or their moving average) as latest.safetensors (float32, whatever the training device),
+    judged by the check."""
     from .artifact import save_artifact
 
+    if average is not None:
+        model = DPLModel(model.config)
+        model.load_state_dict(average)
     save_artifact(model, joint_bounds, run.latest)
     metrics = check.run(run.latest)
     missing = {"success", "cups_grasped"} - set(metrics)

@@ -51,18 +51,19 @@ class Crash(RuntimeError):
     pass
 
 
-@pytest.mark.parametrize("name", ["sarnnst", "hsarnn"])
-def test_resume_after_crash_matches_uninterrupted_run(name, tiny_data, tmp_path):
-    full = train(_config(name), tiny_data, tmp_path / "full", SHORT, progress=False)
+@pytest.mark.parametrize("name, ema", [("sarnnst", 0.0), ("hsarnn", 0.0), ("hsarnn", 0.9)])
+def test_resume_after_crash_matches_uninterrupted_run(name, ema, tiny_data, tmp_path):
+    cfg = TrainConfig(**{**SHORT.__dict__, "ema": ema})
+    full = train(_config(name), tiny_data, tmp_path / "full", cfg, progress=False)
 
     def crash_at_5(epoch, losses):
         if epoch == 5:  # after the epoch-4 checkpoint, before the epoch-6 one
             raise Crash
 
     with pytest.raises(Crash):
-        train(_config(name), tiny_data, tmp_path / "run", SHORT, progress=False, on_epoch_end=crash_at_5)
+        train(_config(name), tiny_data, tmp_path / "run", cfg, progress=False, on_epoch_end=crash_at_5)
     assert load_checkpoint(tmp_path / "run")["epoch"] == 4
-    resumed = train(_config(name), tiny_data, tmp_path / "run", SHORT, resume=True, progress=False)
+    resumed = train(_config(name), tiny_data, tmp_path / "run", cfg, resume=True, progress=False)
     assert resumed.epochs_run == 2
     _assert_same_weights(_weights(full.model), _weights(resumed.model))
     rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
@@ -410,3 +411,33 @@ def test_a_fine_tune_starts_from_every_weight_of_the_artifact(tiny_data, tmp_pat
     assert json.loads((tmp_path / "tuned" / "run.json").read_text())["init_sha256"] == sha
     with pytest.raises(ValueError, match=r"source.safetensors: its model config differs in \[.*'core'"):
         train(_config("sarnn"), tiny_data, tmp_path / "other", still, progress=False)
+
+
+def test_the_moving_average_is_the_weights_averaged_per_update(tiny_data, tmp_path):
+    from torch.optim.optimizer import register_optimizer_step_post_hook
+
+    from reference.artifact import export_checkpoint
+    from reference.model import DPLModel, eipl_init
+
+    decay = 0.8
+    seen = []  # the parameters after each optimiser step, in model.parameters() order
+    handle = register_optimizer_step_post_hook(
+        lambda optimizer, args, kwargs: seen.append([p.detach().clone() for g in optimizer.param_groups for p in g["params"]]))
+    try:
+        result = train(_config("sarnn"), tiny_data, tmp_path, TrainConfig(**{**SHORT.__dict__, "ema": decay}), progress=False)
+    finally:
+        handle.remove()
+    assert len(seen) == 6 * tiny_data.shape[0]  # 6 epochs of one update per sequence (batch 1)
+    torch.manual_seed(SHORT.seed)  # the run's initial weights, built again: where the average starts
+    initial = DPLModel(_config("sarnn"))
+    eipl_init(initial)
+    ckpt = load_checkpoint(tmp_path / "checkpoint")
+    for k, (name, start) in enumerate(initial.named_parameters()):
+        expected = start.detach().double()
+        for step in seen:
+            expected = decay * expected + (1 - decay) * step[k].double()
+        assert torch.allclose(ckpt["ema"][name].double(), expected, atol=1e-6), name
+        assert torch.equal(result.model.state_dict()[name], ckpt["ema"][name])  # the run hands out the average
+    assert not torch.equal(ckpt["ema"]["joint_head.0.weight"], ckpt["model"]["joint_head.0.weight"])
+    exported = export_checkpoint(ckpt, tmp_path / "model.safetensors")
+    _assert_same_weights(_weights(exported), ckpt["ema"])

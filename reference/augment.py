@@ -86,3 +86,11 @@ def augment(images: torch.Tensor, joints: torch.Tensor, cfg: TrainConfig,
 def noisy_joints(joints: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
     """The joint input's Gaussian noise, one draw per element, on the [0, 1] scale."""
     return joints + cfg.joint_noise_std * torch.randn(joints.shape, generator=gen)
+
+
+def shifted_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """(B, T, 2k) attention points, each coordinate of each window moved by one Gaussian draw of std
+    `cfg.point_shift` for all its steps: the scene's objects a little elsewhere, and the lesson's joints the same."""
+    if not cfg.point_shift:
+        return points
+    return points + cfg.point_shift * torch.randn((points.shape[0], 1, points.shape[2]), generator=gen)

@@ -157,6 +157,11 @@ class TrainConfig:
     # (what the closed loop needs) get that many more updates. The image loss is not taken while frozen.
     freeze_vision_after: int = 0
     cache_copies: int = 8
+    # While frozen, each window's cached attention points (inputs and point targets alike) are moved by a constant
+    # N(0, point_shift) per coordinate ([0, 1] scale of the 58-pixel map: 0.017 a pixel, about 9 mm at the cups),
+    # with the joints left as they are, so that the core learns to repeat its lesson when the cups are a few
+    # millimetres from where it was taught (0: no shift, as EIPL).
+    point_shift: float = 0.0
     # An artifact (.safetensors) whose position encoder, image encoder and image decoder the run starts from and
     # keeps frozen from epoch 0: the core and heads train alone on its attention points ('': the model's own vision,
     # trained). Vision does not depend on the joint head, so an ST model can borrow an MSE model's.
@@ -202,6 +207,8 @@ class TrainConfig:
         if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0 or self.feedback_start < 0 \
                 or any(i < 0 for i in self.feedback_joints):
             raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp or start)")
+        if self.point_shift < 0:
+            raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
         if not 0.0 <= self.ema < 1.0:
             raise ValueError(f"TrainConfig.ema: {self.ema} is not in [0, 1)")
         if self.freeze_vision_after < 0 or self.cache_copies < 1:

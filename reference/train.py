@@ -28,7 +28,7 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from .augment import augment, noisy_joints
+from .augment import augment, noisy_joints, shifted_points
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .durable import write_atomically
@@ -474,6 +474,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             if frozen:
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
+                points = shifted_points(points, cfg, gen)
                 x_joints = noisy_joints(joints, cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None

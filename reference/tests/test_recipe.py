@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch import nn
 
-from reference.augment import augment, grayscale, random_erasing, shift_hue
+from reference.augment import augment, grayscale, random_erasing, shift_hue, shifted_points
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init
 from reference.train import load_checkpoint, train
@@ -101,3 +101,17 @@ def test_noise_levels_and_clean_targets():
     assert (x_images - 0.5).std().item() == pytest.approx(0.02, rel=0.05)
     assert (x_joints - 0.5).std().item() == pytest.approx(0.1, rel=0.05)
     assert torch.equal(images, before[0]) and torch.equal(joints, before[1]), "augment must not touch its inputs"
+
+
+def test_point_shift_moves_each_windows_points_by_one_draw_per_coordinate():
+    points = torch.rand(64, 50, 10)
+    gen = torch.Generator().manual_seed(0)
+    moved = shifted_points(points, TrainConfig(point_shift=0.01), gen)
+    offset = moved - points
+    assert torch.allclose(offset, offset[:, :1].expand_as(offset), atol=1e-6)  # the same for every step of a window
+    assert offset[:, 0].std().item() == pytest.approx(0.01, rel=0.1)  # 640 draws
+    assert offset[:, 0].abs().min().item() > 0  # every coordinate of every window moves
+    # without a shift nothing moves and the generator is not drawn from, so earlier runs stay bit-identical
+    before = gen.get_state()
+    assert torch.equal(shifted_points(points, TrainConfig(), gen), points)
+    assert torch.equal(gen.get_state(), before)

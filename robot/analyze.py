@@ -31,8 +31,12 @@ def _model_order(models) -> list[str]:
 
 
 def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_URDF, frame: str = HAND_FRAME,
-            source: str = "commanded", progress: bool = True) -> dict:
+            source: str = "commanded", progress: bool = True, lesson: str | Path | None = None) -> dict:
+    """With `lesson` (the dataset the models learned), also each trial's releases against the lesson's
+    (robot.releases) as releases.json and releases.md."""
     import hsarnn
+
+    from .releases import lessons_by_position, position_releases
 
     if source not in SOURCES:
         raise ValueError(f"source: {source!r} is neither of {SOURCES}")
@@ -41,6 +45,8 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
     kinematics = hsarnn.Kinematics(str(urdf))
     results: dict[str, dict[str, dict]] = defaultdict(dict)
     hands: dict[str, dict[str, np.ndarray]] = defaultdict(dict)  # position -> model -> (trials, T, 3) of `source`
+    lessons = lessons_by_position(lesson) if lesson is not None else None
+    releases: dict[str, dict[str, list[dict]]] = defaultdict(dict)
     for path in tqdm(find_trials(trajectories), desc="analyze", unit="file", disable=not progress):
         trials = read_trials(path)
         entry = {"trials": int(trials.commanded.shape[0]), "steps": int(trials.commanded.shape[1]), "rate_hz": trials.rate_hz}
@@ -57,6 +63,8 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
         if source not in entry:
             raise ValueError(f"{path}: has no {source} joints to plot (--source)")
         results[trials.model][trials.position] = entry
+        if lessons is not None and trials.position in lessons and trials.measured is not None:
+            releases[trials.model][trials.position] = position_releases(kinematics, trials, lessons[trials.position], frame)
     models = _model_order(results)
     positions = sorted({p for m in results.values() for p in m})
     summary = {
@@ -69,6 +77,12 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
     summary["figures"] = [_plot_position(p, hands[p], out) for p in positions]
     (out / "spread.json").write_text(json.dumps(summary, indent=1) + "\n")
     (out / "spread.md").write_text(markdown_table(summary["table_mm"], positions))
+    if lessons is not None:
+        from .releases import markdown
+
+        ordered = {m: dict(sorted(releases[m].items())) for m in _model_order(releases)}
+        (out / "releases.json").write_text(json.dumps(ordered, indent=1) + "\n")
+        (out / "releases.md").write_text(markdown(ordered))
     return summary
 
 

@@ -221,8 +221,10 @@ def _synth(args: argparse.Namespace) -> None:
 def _analyze(args: argparse.Namespace) -> None:
     from .analyze import analyze
 
-    summary = analyze(args.trajectories, args.out, urdf=args.urdf, frame=args.frame, source=args.source)
+    summary = analyze(args.trajectories, args.out, urdf=args.urdf, frame=args.frame, source=args.source, lesson=args.lesson)
     print((args.out / "spread.md").read_text(), end="")
+    if args.lesson is not None:
+        print(f"wrote {args.out / 'releases.md'}: each release against the lesson's")
     print(f"wrote {args.out / 'spread.json'} and {', '.join(summary['figures'])}")
 
 
@@ -374,6 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--urdf", type=Path, default=ARM_URDF, help="robot description (default: the project's arm)")
     p.add_argument("--frame", default=HAND_FRAME, help="hand frame (a link of the URDF)")
     p.add_argument("--source", default="commanded", choices=("commanded", "measured"), help="joints drawn in the figures")
+    p.add_argument("--lesson", type=Path, help="the dataset the models learned: also write releases.md, each trial's "
+                   "releases (fingers opening) against the lesson's, in mm at the hand")
     p.set_defaults(func=_analyze)
 
     p = sub.add_parser("collect", help="scripted demonstrations of the stacking task in MuJoCo, as an EIPL-layout dataset")

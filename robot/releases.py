@@ -1,0 +1,72 @@
+"""Where the hand lets go: each release of a trial (the measured fingers opening past a threshold) against the
+lesson's releases at the same start position, in mm at the hand frame. A cup set down beside its place, one
+carried to the place of the cup before it, a late release, a release at a grasp: what a success rate hides.
+
+`hsarnn analyze --lesson DATA` writes the table as releases.md and releases.json beside the spread."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .trajectories import TrialSet
+
+FINGER = 7  # the finger column of the project's arm
+OPENED = 0.035  # m: between the closed command (30 mm) and open (40 mm)
+
+
+def release_steps(fingers: np.ndarray, opened: float = OPENED) -> list[int]:
+    """The steps at which the finger opening first reaches `opened` after being below it."""
+    return [t for t in range(1, len(fingers)) if fingers[t - 1] < opened <= fingers[t]]
+
+
+def trial_releases(hand: np.ndarray, fingers: np.ndarray, lesson_hand: np.ndarray, lesson_fingers: np.ndarray) -> dict:
+    """One trial's releases: steps, and each hand position minus the lesson's release of the same rank (mm)."""
+    steps, lesson = release_steps(fingers), release_steps(lesson_fingers)
+    offsets = [np.round((hand[s] - lesson_hand[lesson[k]]) * 1000, 1).tolist()
+               for k, s in enumerate(steps) if k < len(lesson)]
+    return {"steps": steps, "lesson_steps": lesson, "offsets_mm": offsets}
+
+
+def position_releases(kinematics, trials: TrialSet, lesson: np.ndarray, frame: str) -> list[dict]:
+    """Every trial of one model at one position against the lesson (T, D) measured joints of that position."""
+    from .analyze import hand_positions
+
+    hands = hand_positions(kinematics, trials, trials.measured, frame)
+    lesson_hand = hand_positions(kinematics, trials, lesson[None], frame)[0]
+    success = trials.success if trials.success is not None else [None] * len(hands)
+    return [{"success": None if ok is None else bool(ok),
+             **trial_releases(hand, joints[:, FINGER], lesson_hand, lesson[:, FINGER])}
+            for hand, joints, ok in zip(hands, trials.measured, success)]
+
+
+def markdown(report: dict[str, dict[str, list[dict]]]) -> str:
+    """One row per trial: success, release steps (the lesson's in the heading), offsets (x, y, z) in mm."""
+    lines = ["Releases (the measured fingers opening past 35 mm): the hand against the lesson's release of the same",
+             "rank, mm (x, y, z); a release beyond the lesson's count has no offset.", ""]
+    for model, positions in report.items():
+        for position, trials in positions.items():
+            lesson = trials[0]["lesson_steps"] if trials else []
+            lines += [f"**{model} at {position}** (the lesson releases at steps {', '.join(map(str, lesson))})", "",
+                      "| trial | stacked | release steps | offsets (mm) |", "|---|---|---|---|"]
+            for k, t in enumerate(trials):
+                offsets = "; ".join(", ".join(f"{v:+.0f}" for v in o) for o in t["offsets_mm"])
+                stacked = "" if t["success"] is None else ("yes" if t["success"] else "no")
+                lines.append(f"| {k} | {stacked} | {', '.join(map(str, t['steps']))} | {offsets} |")
+            lines.append("")
+    return "\n".join(lines)
+
+
+def lessons_by_position(data_dir: str | Path) -> dict[str, np.ndarray]:
+    """The first demonstration at each position of a dataset (its measured joints, float64)."""
+    from reference.data import load_dataset
+
+    data = load_dataset(data_dir)
+    positions = data.meta.get("positions")
+    if not positions:
+        raise ValueError(f"{data_dir}: dataset.json names no positions, so no trial can be matched to a lesson")
+    lessons: dict[str, np.ndarray] = {}
+    for position, joints in zip(positions, data.joints):
+        lessons.setdefault(position, joints.astype(np.float64))
+    return lessons

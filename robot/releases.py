@@ -1,4 +1,4 @@
-"""Where the hand lets go: each release of a trial (the measured fingers opening past a threshold) against the
+"""Where the hand lets go: each release of a trial (the measured fingers opening from a grasp) against the
 lesson's releases at the same start position, in mm at the hand frame. A cup set down beside its place, one
 carried to the place of the cup before it, a late release, a release at a grasp: what a success rate hides.
 
@@ -13,12 +13,21 @@ import numpy as np
 from .trajectories import TrialSet
 
 FINGER = 7  # the finger column of the project's arm
-OPENED = 0.035  # m: between the closed command (30 mm) and open (40 mm)
+# m, a hysteresis band: a grasp holds the fingers at 30 to 36 mm (wider where the hand met the cup off its
+# axis), open is 40 mm; a grasp that hovers near one threshold does not count as releases
+CLOSED, OPENED = 0.036, 0.038
 
 
-def release_steps(fingers: np.ndarray, opened: float = OPENED) -> list[int]:
-    """The steps at which the finger opening first reaches `opened` after being below it."""
-    return [t for t in range(1, len(fingers)) if fingers[t - 1] < opened <= fingers[t]]
+def release_steps(fingers: np.ndarray, closed: float = CLOSED, opened: float = OPENED) -> list[int]:
+    """The steps at which the finger opening reaches `opened` after having been below `closed`."""
+    steps, holding = [], False
+    for t, opening in enumerate(fingers):
+        if opening < closed:
+            holding = True
+        elif holding and opening >= opened:
+            steps.append(t)
+            holding = False
+    return steps
 
 
 def trial_releases(hand: np.ndarray, fingers: np.ndarray, lesson_hand: np.ndarray, lesson_fingers: np.ndarray) -> dict:
@@ -43,7 +52,7 @@ def position_releases(kinematics, trials: TrialSet, lesson: np.ndarray, frame: s
 
 def markdown(report: dict[str, dict[str, list[dict]]]) -> str:
     """One row per trial: success, release steps (the lesson's in the heading), offsets (x, y, z) in mm."""
-    lines = ["Releases (the measured fingers opening past 35 mm): the hand against the lesson's release of the same",
+    lines = ["Releases (the measured fingers opening from below 36 mm to 38 mm): the hand against the lesson's release of the same",
              "rank, mm (x, y, z); a release beyond the lesson's count has no offset.", ""]
     for model, positions in report.items():
         for position, trials in positions.items():
@@ -51,7 +60,7 @@ def markdown(report: dict[str, dict[str, list[dict]]]) -> str:
             lines += [f"**{model} at {position}** (the lesson releases at steps {', '.join(map(str, lesson))})", "",
                       "| trial | stacked | release steps | offsets (mm) |", "|---|---|---|---|"]
             for k, t in enumerate(trials):
-                offsets = "; ".join(", ".join(f"{v:+.0f}" for v in o) for o in t["offsets_mm"])
+                offsets = "; ".join(", ".join(f"{round(v):+d}" for v in o) for o in t["offsets_mm"])
                 stacked = "" if t["success"] is None else ("yes" if t["success"] else "no")
                 lines.append(f"| {k} | {stacked} | {', '.join(map(str, t['steps']))} | {offsets} |")
             lines.append("")

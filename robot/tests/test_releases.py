@@ -8,9 +8,10 @@ from robot.trajectories import TrialSet
 from robot.urdf import ARM_URDF, HAND_FRAME, read_joints
 
 
-def test_release_steps_are_where_the_fingers_open_past_the_threshold():
-    fingers = np.array([0.04, 0.03, 0.03, 0.036, 0.04, 0.03, 0.035, 0.035])
-    assert release_steps(fingers) == [3, 6]  # 0.04 at the start is open, not a release
+def test_release_steps_are_where_the_fingers_open_from_a_grasp():
+    fingers = np.array([0.04, 0.03, 0.03, 0.037, 0.039, 0.04, 0.0353, 0.0349, 0.0352, 0.0348, 0.04])
+    # 0.04 at the start is open, not a release; a wide grasp hovering about 35 mm is one grasp, released once
+    assert release_steps(fingers) == [4, 10]
 
 
 def test_offsets_are_against_the_lessons_release_of_the_same_rank():

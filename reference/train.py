@@ -417,10 +417,14 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                                                      indent=2) + "\n")
         _truncate_metrics(run.metrics, start_epoch)
 
-    if cfg.ema and average is None:
-        average = {k: v.detach().clone() for k, v in model.state_dict().items()}
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model.to(device=device, memory_format=memory_format)
+    averaged = []  # (average, live weight) pairs, on the weights' device, so an update copies nothing across
+    if cfg.ema:
+        live = model.state_dict()  # views of the parameters and buffers, which the optimiser updates in place
+        average = {k: v.detach().clone() for k, v in live.items()} if average is None \
+            else {k: v.to(live[k].device) for k, v in average.items()}
+        averaged = [(average[k], v) for k, v in live.items() if v.is_floating_point()]
     images_all = dataset.image_tensor()  # a channels-last view of the uint8 (N, T, H, W, 3) array
     if not cfg.channels_last:
         images_all = images_all.contiguous()
@@ -504,11 +508,9 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
-            if average is not None:
-                with torch.no_grad():
-                    for name, value in model.state_dict().items():
-                        if value.is_floating_point():
-                            average[name].lerp_(value.detach().to("cpu", average[name].dtype), 1.0 - cfg.ema)
+            with torch.no_grad():
+                for mean, value in averaged:
+                    mean.lerp_(value, 1.0 - cfg.ema)
             for key, value in parts.items():
                 sums[key] += value.item() / len(batches)
             sums["loss"] += loss.item() / len(batches)

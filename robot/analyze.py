@@ -36,7 +36,7 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
     (robot.releases) as releases.json and releases.md."""
     import hsarnn
 
-    from .releases import lessons_by_position, position_releases
+    from .releases import lessons_by_position, markdown, position_releases
 
     if source not in SOURCES:
         raise ValueError(f"source: {source!r} is neither of {SOURCES}")
@@ -78,8 +78,6 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
     (out / "spread.json").write_text(json.dumps(summary, indent=1) + "\n")
     (out / "spread.md").write_text(markdown_table(summary["table_mm"], positions))
     if lessons is not None:
-        from .releases import markdown
-
         ordered = {m: dict(sorted(releases[m].items())) for m in _model_order(releases)}
         (out / "releases.json").write_text(json.dumps(ordered, indent=1) + "\n")
         (out / "releases.md").write_text(markdown(ordered))

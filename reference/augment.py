@@ -94,3 +94,16 @@ def shifted_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator)
     if not cfg.point_shift:
         return points
     return points + cfg.point_shift * torch.randn((points.shape[0], 1, points.shape[2]), generator=gen)
+
+
+def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor,
+                  partner_joints: torch.Tensor, share: float, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, T, 2k) points and (B, T, D) joints of B windows, each with probability `share` replaced by
+    lambda * itself + (1 - lambda) * its partner window (the same steps of another lesson), lambda ~ U(0, 1) per
+    window (TrainConfig.mix)."""
+    if not share:
+        return points, joints
+    b = points.shape[0]
+    weight = torch.rand(b, generator=gen)
+    weight = torch.where(torch.rand(b, generator=gen) < share, weight, torch.ones(b))[:, None, None]
+    return (weight * points + (1 - weight) * partner_points, weight * joints + (1 - weight) * partner_joints)

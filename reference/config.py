@@ -162,6 +162,11 @@ class TrainConfig:
     # with the joints left as they are, so that the core learns to repeat its lesson when the cups are a few
     # millimetres from where it was taught (0: no shift, as EIPL).
     point_shift: float = 0.0
+    # While frozen, the share of windows that are a mix of two lessons: lambda * this lesson + (1 - lambda) * another,
+    # lambda uniform in [0, 1], for the cached points and the joints alike (inputs and targets), so that the core
+    # is shown what lies between its lessons. It assumes lessons whose phases share their timing (the scripted
+    # teacher's do, to a step) and points that move linearly with the objects (0: none, as EIPL).
+    mix: float = 0.0
     # An artifact (.safetensors) whose position encoder, image encoder and image decoder the run starts from and
     # keeps frozen from epoch 0: the core and heads train alone on its attention points ('': the model's own vision,
     # trained). Vision does not depend on the joint head, so an ST model can borrow an MSE model's.
@@ -207,6 +212,11 @@ class TrainConfig:
         if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0 or self.feedback_start < 0 \
                 or any(i < 0 for i in self.feedback_joints):
             raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp or start)")
+        if not 0.0 <= self.mix <= 1.0:
+            raise ValueError(f"TrainConfig.mix: {self.mix} is not a share in [0, 1]")
+        if self.mix and not (self.vision_from or self.freeze_vision_after):
+            raise ValueError("TrainConfig.mix: mixes cached attention points, so it needs a frozen vision "
+                             "(vision_from or freeze_vision_after)")
         if self.point_shift < 0:
             raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
         if not 0.0 <= self.ema < 1.0:

@@ -28,7 +28,7 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from .augment import augment, noisy_joints, shifted_points
+from .augment import augment, mixed_lessons, noisy_joints, shifted_points
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .durable import write_atomically
@@ -445,6 +445,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                       "vision_sha256": vision_sha256, "init_sha256": init_sha256, "ema": average}, run.checkpoint)
         plot_loss_curve(run.metrics, run.loss_curve)
 
+    if cfg.mix and n < 2:
+        raise ValueError(f"TrainConfig.mix: the dataset holds {n} sequence; a mix needs two lessons or more")
     if (cfg.freeze_vision_after or cfg.vision_from) and world > 1:
         raise ValueError("TrainConfig.freeze_vision_after, vision_from: not supported with several processes")
     cache = None  # the frozen encoder's points (point_cache), made when freezing starts
@@ -478,6 +480,10 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             if frozen:
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
+                if cfg.mix:
+                    partners = (sequences + torch.randint(1, n, sequences.shape, generator=gen)) % n
+                    points, joints = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
+                                                   joints_all[partners[:, None], span], cfg.mix, gen)
                 points = shifted_points(points, cfg, gen)
                 x_joints = noisy_joints(joints, cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)

@@ -34,7 +34,7 @@ def _train(args: argparse.Namespace) -> None:
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
                  feedback_joints=None if args.feedback_joints is None else _fed_joints(args.feedback_joints),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
-                 init_from=args.init_from, ema=args.ema, point_shift=args.point_shift,
+                 init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
     check = None
@@ -305,6 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "best.safetensors and an exported checkpoint then use (0: none, the default)")
     p.add_argument("--point-shift", type=float, help="while the vision is frozen, move each window's attention points "
                    "by a constant N(0, S) per coordinate ([0, 1] scale), the joints unchanged (0: none, the default)")
+    p.add_argument("--mix", type=float, help="while the vision is frozen, the share of windows that mix two lessons, "
+                   "lambda * one + (1 - lambda) * another with lambda ~ U(0, 1), points and joints alike, to show the "
+                   "core what lies between its taught positions (0: none, the default; the lessons must share timing)")
     p.add_argument("--cache-copies", type=int, help="augmented copies of each sequence encoded for the frozen phase")
     p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
     p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints (default: the preset's)")

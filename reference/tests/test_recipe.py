@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch import nn
 
-from reference.augment import augment, grayscale, random_erasing, shift_hue, shifted_points
+from reference.augment import augment, grayscale, mixed_lessons, random_erasing, shift_hue, shifted_points
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init
 from reference.train import load_checkpoint, train
@@ -101,6 +101,31 @@ def test_noise_levels_and_clean_targets():
     assert (x_images - 0.5).std().item() == pytest.approx(0.02, rel=0.05)
     assert (x_joints - 0.5).std().item() == pytest.approx(0.1, rel=0.05)
     assert torch.equal(images, before[0]) and torch.equal(joints, before[1]), "augment must not touch its inputs"
+
+
+def test_a_lesson_mix_is_one_convex_combination_per_window_of_points_and_joints_alike():
+    points, joints = torch.rand(400, 50, 10), torch.rand(400, 50, 8)
+    partner_points, partner_joints = torch.rand(400, 50, 10), torch.rand(400, 50, 8)
+    gen = torch.Generator().manual_seed(0)
+    mixed_points, mixed_joints = mixed_lessons(points, joints, partner_points, partner_joints, 0.5, gen)
+    # each window's weight, solved from its first point coordinate, must explain every value of the window
+    weight = ((mixed_points[:, 0, 0] - partner_points[:, 0, 0]) / (points[:, 0, 0] - partner_points[:, 0, 0]))[:, None, None]
+    assert torch.allclose(mixed_points, weight * points + (1 - weight) * partner_points, atol=1e-4)
+    assert torch.allclose(mixed_joints, weight * joints + (1 - weight) * partner_joints, atol=1e-4)
+    kept = torch.isclose(weight.flatten(), torch.ones(400), atol=1e-5)
+    assert 0.4 < kept.float().mean().item() < 0.6  # about half the windows are left alone
+    assert weight[~kept].min().item() >= -1e-4 and weight[~kept].max().item() <= 1 + 1e-4
+    assert weight[~kept].std().item() == pytest.approx((1 / 12) ** 0.5, rel=0.15)  # lambda ~ U(0, 1)
+    # without a mix nothing changes and the generator is not drawn from, so earlier runs stay bit-identical
+    before = gen.get_state()
+    assert mixed_lessons(points, joints, partner_points, partner_joints, 0.0, gen) == (points, joints)
+    assert torch.equal(gen.get_state(), before)
+
+
+@pytest.mark.parametrize("fields, message", [({"mix": 1.5}, "share"), ({"mix": 0.5}, "frozen vision")])
+def test_a_lesson_mix_must_be_a_share_and_needs_frozen_vision(fields, message):
+    with pytest.raises(ValueError, match=message):
+        TrainConfig(**fields)
 
 
 def test_point_shift_moves_each_windows_points_by_one_draw_per_coordinate():

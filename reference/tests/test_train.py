@@ -1,3 +1,4 @@
+import dataclasses
 import hashlib
 import json
 import math
@@ -7,6 +8,7 @@ import torch
 
 from robot.cli import main
 from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
+from reference.data import Dataset
 from reference.rollout import rollout
 from reference.train import CheckpointError, feedback_share, learning_rate, load_checkpoint, point_loss_ramp, train
 
@@ -273,6 +275,19 @@ def test_frozen_vision_trains_only_the_core_and_resumes_exactly(name, tiny_data,
     assert losses[-1] < losses[9], f"joint loss {losses[9]:.4g} at the freeze -> {losses[-1]:.4g}"
     rows = [json.loads(line) for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
     assert [r["vision_frozen"] for r in rows] == [False] * 10 + [True] * 20
+
+
+def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_lessons(tiny_data, tmp_path):
+    mixing = TrainConfig(**{**OVERFIT.__dict__, "epochs": 8, "window": 6, "burn_in": 3, "batch_size": 2,
+                            "checkpoint_every": 4, "cache_copies": 2, "freeze_vision_after": 2, "mix": 1.0})
+    full = train(_config("hsarnn"), tiny_data, tmp_path / "full", mixing, progress=False)
+    train(_config("hsarnn"), tiny_data, tmp_path / "run", dataclasses.replace(mixing, epochs=4), progress=False)
+    resumed = train(_config("hsarnn"), tiny_data, tmp_path / "run", mixing, resume=True, progress=False)
+    _assert_same_weights(_weights(full.model), _weights(resumed.model))
+    unmixed = train(_config("hsarnn"), tiny_data, tmp_path / "plain", dataclasses.replace(mixing, mix=0.0), progress=False)
+    assert not torch.equal(full.model.joint_head[0].weight, unmixed.model.joint_head[0].weight)
+    with pytest.raises(ValueError, match="two lessons"):
+        train(_config("hsarnn"), Dataset(tiny_data.images[:1], tiny_data.joints[:1], tiny_data.joint_bounds), tmp_path / "one", mixing, progress=False)
 
 
 def test_freezing_cannot_be_moved_before_the_checkpoint(tiny_data, tmp_path):

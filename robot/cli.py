@@ -253,6 +253,17 @@ def _eval(args: argparse.Namespace) -> None:
           f"trajectories for `hsarnn analyze` in {args.out / 'trajectories'}")
 
 
+def _reach(args: argparse.Namespace) -> None:
+    from .evaluate import policy
+    from .reach import ReachConfig, markdown, reach_map, write
+
+    config = ReachConfig(step_mm=args.step_mm, speed=args.speed)
+    for path in args.models:
+        rows = reach_map(policy(path, args.backend), config)
+        print(markdown(path.stem, rows), end="")
+        print("wrote " + ", ".join(str(p) for p in write(path.stem, rows, args.out, config)))
+
+
 def _sweep(args: argparse.Namespace) -> None:
     from .sweep import sweep
 
@@ -413,6 +424,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="directory: <k>x/ per speed, sweep.md, sweep.json, "
                    "success_vs_speed.png")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser("reach", help="where each model reaches for its first cup as the stack moves from A to E: "
+                       "whether it interpolates between its taught positions (table and figure)")
+    p.add_argument("models", nargs="+", type=Path, help="model artifacts (.safetensors)")
+    p.add_argument("--step-mm", type=float, default=10.0, help="spacing of the stack positions (mm)")
+    p.add_argument("--speed", type=float, default=1.0)
+    _add_backend(p)
+    p.add_argument("--out", required=True, type=Path, help="directory: <artifact stem>_reach.json, .md and .png")
+    p.set_defaults(func=_reach)
 
     p = sub.add_parser("feasibility", help="the arm without a model: the teacher run k times faster, and a 1x "
                        "demonstration's measured joints replayed open loop at kx (success, hand lag)")

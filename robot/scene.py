@@ -180,18 +180,21 @@ def cup_qpos(model: mujoco.MjModel, index: int) -> slice:
 
 
 def reset(model: mujoco.MjModel, data: mujoco.MjData, position: str, arm_q: np.ndarray, layout: Layout = Layout(),
-          jitter: float = 0.0, rng: np.random.Generator | None = None) -> None:
+          jitter: float = 0.0, rng: np.random.Generator | None = None, offset: np.ndarray | None = None) -> None:
     """Arm at `arm_q` (8 values, the dataset's joints), the three cups nested at `position` (cup0 at the bottom),
-    the stack moved by up to `jitter` metres in X and Y, then settled for 0.2 s with the arm held."""
+    the stack moved by `offset` (X, Y in metres) and by up to `jitter` metres in X and Y, then settled for 0.2 s
+    with the arm held."""
     mujoco.mj_resetData(model, data)
     for name, value in zip(arm_joint_names(), arm_q):
         joint = model.joint(name)
         data.qpos[joint.qposadr[0]] = value
     data.qpos[model.joint("finger_joint2").qposadr[0]] = arm_q[7]
-    offset = np.zeros(3)
+    moved = np.zeros(3)
+    if offset is not None:
+        moved[:2] = offset
     if jitter:
-        offset[:2] = (rng or np.random.default_rng()).uniform(-jitter, jitter, size=2)
-    base = layout.start(position) + offset
+        moved[:2] += (rng or np.random.default_rng()).uniform(-jitter, jitter, size=2)
+    base = layout.start(position) + moved
     for i in range(len(CUP_COLOURS)):
         data.qpos[cup_qpos(model, i)] = [*(base + [0.0, 0.0, i * layout.cup.nest_step]), 1.0, 0.0, 0.0, 0.0]
     mujoco.mj_forward(model, data)

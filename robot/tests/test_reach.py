@@ -1,0 +1,57 @@
+"""`hsarnn reach`: the map from the stack's position to where a policy first closes its fingers, checked on a
+policy whose answer is known: the teacher's lesson at C replayed open loop, blind to the stack."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from robot.reach import CLOSING, ReachConfig, markdown, reach_map, write
+from robot.task import StackingTask
+from robot.teacher import HOME, Teacher
+
+
+class Replay:
+    """The lesson's commands in order, whatever the camera sees."""
+
+    def __init__(self, commands: np.ndarray):
+        self.commands, self.step = commands, 0
+
+    def reset(self) -> None:
+        self.step = 0
+
+    def act(self, image, joints):
+        command = self.commands[self.step]
+        self.step += 1
+        return command, np.zeros(10)
+
+
+@pytest.fixture(scope="module")
+def task():
+    task = StackingTask()
+    yield task
+    task.close()
+
+
+@pytest.fixture(scope="module")
+def lesson(task):
+    task.reset("C", HOME)
+    return Teacher().run(task, "C")
+
+
+def test_a_blind_replay_closes_at_the_lessons_step_and_place_and_takes_the_cup_only_near_its_lesson(task, lesson, tmp_path):
+    config = ReachConfig(step_mm=25.0)
+    rows = reach_map(Replay(lesson.commands), config, task)
+    assert [round(r.stack_y * 1000) for r in rows] == list(range(-100, 101, 25))
+    close = int(np.argmax(lesson.commands[:, 7] < CLOSING))  # the lesson's own first close
+    hand = [r.hand_y for r in rows]
+    assert all(r.closed and r.step == close for r in rows)
+    assert max(hand) - min(hand) < 1e-3, "a blind replay must close at the same place wherever the stack is"
+    # the lesson's C stack stood at Y 0 (no jitter): its first grasp is over it
+    assert abs(np.mean(hand)) < 0.01
+    assert [r.grasped for r in rows] == [abs(r.stack_y) < 0.01 for r in rows]
+    paths = write("replay", rows, tmp_path, config)
+    assert json.loads(paths[0].read_text())["rows"][4]["grasped"] is True
+    assert "| +0 (C) |" in markdown("replay", rows) and paths[2].stat().st_size > 0

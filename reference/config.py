@@ -164,7 +164,8 @@ class TrainConfig:
     point_shift: float = 0.0
     # While frozen, the share of windows that are a mix of two lessons: lambda * this lesson + (1 - lambda) * another,
     # lambda uniform in [0, 1], for the cached points and the joints alike (inputs and targets), so that the core
-    # is shown what lies between its lessons. It assumes lessons whose phases share their timing (the scripted
+    # is shown what lies between its lessons; the other lesson is one of its nearest in joint space
+    # (reference.train.nearest_lessons). It assumes lessons whose phases share their timing (the scripted
     # teacher's do, to a step) and points that move linearly with the objects (0: none, as EIPL).
     mix: float = 0.0
     # An artifact (.safetensors) whose position encoder, image encoder and image decoder the run starts from and

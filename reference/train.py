@@ -153,6 +153,25 @@ def start_from(model: DPLModel, artifact_path: str | os.PathLike) -> str:
     return hashlib.sha256(Path(artifact_path).read_bytes()).hexdigest()
 
 
+def nearest_lessons(joints: torch.Tensor, within: float = 1.5) -> torch.Tensor:
+    """(N, N) bool: the lessons each lesson may be mixed with (TrainConfig.mix), those whose mean joint distance from
+    it is within `within` times its nearest's. A mix of neighbours stays near a motion the task allows (the hand
+    of a joint-space midpoint of the lessons at A and C is 2 to 4 mm from the midpoint of their hands), where a mix
+    of the lessons at A and E would stand in for C's own lesson with a hand some 10 mm off it."""
+    distance = (joints[:, None] - joints[None]).abs().mean(dim=(2, 3))
+    distance.fill_diagonal_(float("inf"))
+    return distance <= within * distance.min(dim=1, keepdim=True).values
+
+
+def mix_partners(neighbours: torch.Tensor, sequences: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+    """One partner per window, drawn uniformly among its lesson's neighbours."""
+    picks = []
+    for s in sequences.tolist():
+        choices = neighbours[s].nonzero().flatten()
+        picks.append(choices[int(torch.randint(len(choices), (), generator=gen))])
+    return torch.stack(picks)
+
+
 def weighted_loss(parts: dict[str, torch.Tensor], cfg: TrainConfig, ramp: float) -> torch.Tensor:
     """EIPL's sum: image, joint and point losses by their weights, the point term ramped in."""
     return (cfg.image_loss_weight * parts["image_loss"] + cfg.joint_loss_weight * parts["joint_loss"]
@@ -450,6 +469,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     if (cfg.freeze_vision_after or cfg.vision_from) and world > 1:
         raise ValueError("TrainConfig.freeze_vision_after, vision_from: not supported with several processes")
     cache = None  # the frozen encoder's points (point_cache), made when freezing starts
+    neighbours = nearest_lessons(joints_all) if cfg.mix else None
     bar = tqdm(range(start_epoch, cfg.epochs), initial=start_epoch, total=cfg.epochs, desc=model_config.name,
                disable=not progress or rank != 0, unit="epoch", dynamic_ncols=True)
     losses: dict[str, float] = {}
@@ -481,7 +501,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
                 if cfg.mix:
-                    partners = (sequences + torch.randint(1, n, sequences.shape, generator=gen)) % n
+                    partners = mix_partners(neighbours, sequences, gen)
                     points, joints = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
                                                    joints_all[partners[:, None], span], cfg.mix, gen)
                 points = shifted_points(points, cfg, gen)

@@ -317,8 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--point-shift", type=float, help="while the vision is frozen, move each window's attention points "
                    "by a constant N(0, S) per coordinate ([0, 1] scale), the joints unchanged (0: none, the default)")
     p.add_argument("--mix", type=float, help="while the vision is frozen, the share of windows that mix two lessons, "
-                   "lambda * one + (1 - lambda) * another with lambda ~ U(0, 1), points and joints alike, to show the "
-                   "core what lies between its taught positions (0: none, the default; the lessons must share timing)")
+                   "lambda * one + (1 - lambda) * one of its nearest with lambda ~ U(0, 1), points and joints alike, to "
+                   "show the core what lies between its taught positions (0: none, the default; the lessons must "
+                   "share timing)")
     p.add_argument("--cache-copies", type=int, help="augmented copies of each sequence encoded for the frozen phase")
     p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
     p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints (default: the preset's)")

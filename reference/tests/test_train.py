@@ -10,7 +10,8 @@ from robot.cli import main
 from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
 from reference.data import Dataset
 from reference.rollout import rollout
-from reference.train import CheckpointError, feedback_share, learning_rate, load_checkpoint, point_loss_ramp, train
+from reference.train import (CheckpointError, feedback_share, learning_rate, load_checkpoint, mix_partners, nearest_lessons,
+                             point_loss_ramp, train)
 
 # No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
 OVERFIT = TrainConfig(epochs=200, lr=1e-2, batch_size=2, point_loss_ramp_epochs=1, image_noise_std=0.0, joint_noise_std=0.0,
@@ -275,6 +276,17 @@ def test_frozen_vision_trains_only_the_core_and_resumes_exactly(name, tiny_data,
     assert losses[-1] < losses[9], f"joint loss {losses[9]:.4g} at the freeze -> {losses[-1]:.4g}"
     rows = [json.loads(line) for line in (tmp_path / "full" / "metrics.jsonl").read_text().splitlines()]
     assert [r["vision_frozen"] for r in rows] == [False] * 10 + [True] * 20
+
+
+def test_lessons_are_mixed_only_with_their_nearest():
+    # three lessons holding every joint at 0, 1 and 3: mean distances 1 (0-1), 3 (0-2) and 2 (1-2)
+    joints = torch.tensor([0.0, 1.0, 3.0])[:, None, None].expand(3, 5, 2)
+    neighbours = nearest_lessons(joints)
+    assert neighbours.tolist() == [[False, True, False], [True, False, False], [True, True, False]]
+    gen = torch.Generator().manual_seed(0)
+    partners = mix_partners(neighbours, torch.tensor([0, 1, 2] * 100), gen)
+    assert set(partners[0::3].tolist()) == {1} and set(partners[1::3].tolist()) == {0}
+    assert set(partners[2::3].tolist()) == {0, 1}
 
 
 def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_lessons(tiny_data, tmp_path):

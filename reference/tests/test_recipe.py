@@ -104,12 +104,14 @@ def test_noise_levels_and_clean_targets():
 
 
 def test_a_lesson_mix_is_one_convex_combination_per_window_of_points_and_joints_alike():
-    points, joints = torch.rand(400, 50, 10), torch.rand(400, 50, 8)
-    partner_points, partner_joints = torch.rand(400, 50, 10), torch.rand(400, 50, 8)
+    data = torch.Generator().manual_seed(1)
+    points, joints = torch.rand(400, 50, 10, generator=data), torch.rand(400, 50, 8, generator=data)
+    partner_points, partner_joints = torch.rand(400, 50, 10, generator=data), torch.rand(400, 50, 8, generator=data)
     gen = torch.Generator().manual_seed(0)
     mixed_points, mixed_joints = mixed_lessons(points, joints, partner_points, partner_joints, 0.5, gen)
-    # each window's weight, solved from its first point coordinate, must explain every value of the window
-    weight = ((mixed_points[:, 0, 0] - partner_points[:, 0, 0]) / (points[:, 0, 0] - partner_points[:, 0, 0]))[:, None, None]
+    # each window's weight, solved by least squares from its points, must explain every value of the window
+    apart = points - partner_points
+    weight = (((mixed_points - partner_points) * apart).sum(dim=(1, 2)) / (apart ** 2).sum(dim=(1, 2)))[:, None, None]
     assert torch.allclose(mixed_points, weight * points + (1 - weight) * partner_points, atol=1e-4)
     assert torch.allclose(mixed_joints, weight * joints + (1 - weight) * partner_joints, atol=1e-4)
     kept = torch.isclose(weight.flatten(), torch.ones(400), atol=1e-5)

@@ -6,11 +6,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from robot.reach import CLOSING, ReachConfig, markdown, reach_map, write
-from robot.task import StackingTask
-from robot.teacher import HOME, Teacher
 
 
 class Replay:
@@ -28,24 +25,11 @@ class Replay:
         return command, np.zeros(10)
 
 
-@pytest.fixture(scope="module")
-def task():
-    task = StackingTask()
-    yield task
-    task.close()
-
-
-@pytest.fixture(scope="module")
-def lesson(task):
-    task.reset("C", HOME)
-    return Teacher().run(task, "C")
-
-
-def test_a_blind_replay_closes_at_the_lessons_step_and_place_and_takes_the_cup_only_near_its_lesson(task, lesson, tmp_path):
+def test_a_blind_replay_closes_at_the_lessons_step_and_place_and_takes_the_cup_only_near_its_lesson(task, demo_c, tmp_path):
     config = ReachConfig(step_mm=25.0)
-    rows = reach_map(Replay(lesson.commands), config, task)
+    rows = reach_map(Replay(demo_c.commands), config, task)
     assert [round(r.stack_y * 1000) for r in rows] == list(range(-100, 101, 25))
-    close = int(np.argmax(lesson.commands[:, 7] < CLOSING))  # the lesson's own first close
+    close = int(np.argmax(demo_c.commands[:, 7] < CLOSING))  # the lesson's own first close
     hand = [r.hand_y for r in rows]
     assert all(r.closed and r.step == close for r in rows)
     assert max(hand) - min(hand) < 1e-3, "a blind replay must close at the same place wherever the stack is"

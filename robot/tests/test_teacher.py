@@ -16,19 +16,6 @@ from robot.task import StackingTask
 from robot.teacher import HOME, Teacher, TeacherConfig
 
 
-@pytest.fixture(scope="module")
-def task():
-    task = StackingTask()
-    yield task
-    task.close()
-
-
-@pytest.fixture(scope="module")
-def demo_c(task):
-    task.reset("C", HOME)
-    return Teacher().run(task, "C")
-
-
 @pytest.mark.parametrize("speed", [1, 2, 3])
 @pytest.mark.parametrize("position", list(POSITIONS))
 def test_teacher_stacks_at_every_position_and_speed(task, position, speed):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scene import POSITIONS
+from .scene import POSITIONS, TAUGHT
 from .task import StackingTask
 from .teacher import HOME
 
@@ -70,7 +70,7 @@ def markdown(name: str, rows: list[Reach]) -> str:
     names = {round(y * 1000): p for p, y in POSITIONS.items()}
     for r in rows:
         mm = round(r.stack_y * 1000)
-        label = f"{mm:+d}" + (f" ({names[mm]})" if mm in names else "")
+        label = f"{mm:+d}" + (f" ({names[mm]}{'*' if names[mm] in TAUGHT else ''})" if mm in names else "")
         lines.append(f"| {label} | {r.hand_y * 1000:+.0f} | {(r.hand_y - r.stack_y) * 1000:+.0f} | "
                      f"{'yes' if r.closed else 'no'} | {'yes' if r.grasped else 'no'} | {r.step} |")
     grasped = sum(r.grasped for r in rows)
@@ -78,7 +78,7 @@ def markdown(name: str, rows: list[Reach]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(name: str, rows: list[Reach], path: Path, taught: tuple[str, ...] = ("A", "C", "E")) -> None:
+def plot(name: str, rows: list[Reach], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -93,8 +93,8 @@ def plot(name: str, rows: list[Reach], path: Path, taught: tuple[str, ...] = ("A
     ax.scatter(stack[grasped], hand[grasped], color="tab:green", zorder=3, label="cup taken")
     ax.scatter(stack[~grasped], hand[~grasped], color="tab:red", marker="x", zorder=3, label="no cup")
     for p, y in POSITIONS.items():
-        ax.axvline(y * 1000, color="0.9" if p not in taught else "0.6", lw=0.8, zorder=0)
-        ax.text(y * 1000, 155, p + ("*" if p in taught else ""), ha="center")
+        ax.axvline(y * 1000, color="0.9" if p not in TAUGHT else "0.6", lw=0.8, zorder=0)
+        ax.text(y * 1000, 155, p + ("*" if p in TAUGHT else ""), ha="center")
     ax.set(xlabel="stack Y (mm)", ylabel="hand Y where the fingers first close (mm)", title=f"{name}: reach map (1 cm steps)",
            xlim=(-150, 150), ylim=(-170, 170))
     ax.legend(loc="lower right", fontsize=8)

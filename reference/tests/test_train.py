@@ -299,7 +299,8 @@ def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_
     unmixed = train(_config("hsarnn"), tiny_data, tmp_path / "plain", dataclasses.replace(mixing, mix=0.0), progress=False)
     assert not torch.equal(full.model.joint_head[0].weight, unmixed.model.joint_head[0].weight)
     with pytest.raises(ValueError, match="two lessons"):
-        train(_config("hsarnn"), Dataset(tiny_data.images[:1], tiny_data.joints[:1], tiny_data.joint_bounds), tmp_path / "one", mixing, progress=False)
+        one = Dataset(tiny_data.images[:1], tiny_data.joints[:1], tiny_data.joint_bounds)
+        train(_config("hsarnn"), one, tmp_path / "one", mixing, progress=False)
 
 
 def test_freezing_cannot_be_moved_before_the_checkpoint(tiny_data, tmp_path):

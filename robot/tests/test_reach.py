@@ -38,4 +38,4 @@ def test_a_blind_replay_closes_at_the_lessons_step_and_place_and_takes_the_cup_o
     assert [r.grasped for r in rows] == [abs(r.stack_y) < 0.01 for r in rows]
     paths = write("replay", rows, tmp_path, config)
     assert json.loads(paths[0].read_text())["rows"][4]["grasped"] is True
-    assert "| +0 (C) |" in markdown("replay", rows) and paths[2].stat().st_size > 0
+    assert "| +0 (C*) |" in markdown("replay", rows) and paths[2].stat().st_size > 0

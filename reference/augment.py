@@ -88,6 +88,14 @@ def noisy_joints(joints: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -
     return joints + cfg.joint_noise_std * torch.randn(joints.shape, generator=gen)
 
 
+def shifted_joints(joints: torch.Tensor, mask: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """(B, T, D) joint inputs, each masked joint of each window moved by one Gaussian draw of std
+    `cfg.joint_shift` for all its steps (`mask`: (D,) ones at the joints shifted, TrainConfig.joint_shift_joints)."""
+    if not cfg.joint_shift:
+        return joints
+    return joints + cfg.joint_shift * mask * torch.randn((joints.shape[0], 1, joints.shape[2]), generator=gen)
+
+
 def shifted_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
     """(B, T, 2k) attention points, each coordinate of each window moved by one Gaussian draw of std
     `cfg.point_shift` for all its steps: the scene's objects a little elsewhere, and the lesson's joints the same."""

@@ -162,6 +162,13 @@ class TrainConfig:
     # with the joints left as they are, so that the core learns to repeat its lesson when the cups are a few
     # millimetres from where it was taught (0: no shift, as EIPL).
     point_shift: float = 0.0
+    # Each window's (or sequence's) joint input at the `joint_shift_joints` (empty: all) moved by a constant
+    # N(0, joint_shift) per joint ([0, 1] scale), over the i.i.d. noise, targets clean: a reading that is off by
+    # the same amount for a while, as the fingers' opening on a held cup is (the cup's radius plus the hand's
+    # offset from its axis along the fingers, which the cups' placement moves), so that the model does not time
+    # its moves by such a reading (0: none, as EIPL).
+    joint_shift: float = 0.0
+    joint_shift_joints: tuple[int, ...] = ()
     # While frozen, the share of windows that are a mix of two lessons: lambda * this lesson + (1 - lambda) * another,
     # lambda uniform in [0, 1], for the cached points and the joints alike (inputs and targets), so that the core
     # is shown what lies between its lessons; the other lesson is one of its nearest in joint space
@@ -210,6 +217,7 @@ class TrainConfig:
         if self.init not in ("eipl", "torch"):
             raise ValueError(f"TrainConfig.init: unknown initialisation {self.init!r}")
         object.__setattr__(self, "feedback_joints", tuple(int(i) for i in self.feedback_joints))  # JSON gives lists
+        object.__setattr__(self, "joint_shift_joints", tuple(int(i) for i in self.joint_shift_joints))
         if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0 or self.feedback_start < 0 \
                 or any(i < 0 for i in self.feedback_joints):
             raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp or start)")
@@ -220,6 +228,8 @@ class TrainConfig:
                              "(vision_from or freeze_vision_after)")
         if self.point_shift < 0:
             raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
+        if self.joint_shift < 0:
+            raise ValueError(f"TrainConfig.joint_shift: {self.joint_shift} is negative")
         if not 0.0 <= self.ema < 1.0:
             raise ValueError(f"TrainConfig.ema: {self.ema} is not in [0, 1)")
         if self.freeze_vision_after < 0 or self.cache_copies < 1:

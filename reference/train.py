@@ -28,7 +28,7 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from .augment import augment, mixed_lessons, noisy_joints, shifted_points
+from .augment import augment, mixed_lessons, noisy_joints, shifted_joints, shifted_points
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .durable import write_atomically
@@ -372,6 +372,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     dataset = data if isinstance(data, Dataset) else load_dataset(data)
     n, steps, d = dataset.shape
     fed = joint_mask(cfg.feedback_joints or None, d, "TrainConfig.feedback_joints: joint")  # () feeds back all
+    shift_mask = joint_mask(cfg.joint_shift_joints or None, d, "TrainConfig.joint_shift_joints: joint")  # (): all
     for name, part in (("dataset", dataset), ("validation data", validation)):
         if part is None:
             continue
@@ -505,7 +506,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                     points, joints = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
                                                    joints_all[partners[:, None], span], cfg.mix, gen)
                 points = shifted_points(points, cfg, gen)
-                x_joints = noisy_joints(joints, cfg, gen).to(device)
+                x_joints = shifted_joints(noisy_joints(joints, cfg, gen), shift_mask, cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
                 if warm:
@@ -515,7 +516,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 parts = {"image_loss": torch.zeros(()), **core_losses(model, joint_out, dec_points, points[:, warm:], joints)}
             else:
                 images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
-                x_images, x_joints = (x.to(device) for x in augment(images, joints, cfg, gen))
+                x_images, x_joints = augment(images, joints, cfg, gen)
+                x_images, x_joints = x_images.to(device), shifted_joints(x_joints, shift_mask, cfg, gen).to(device)
                 images, joints = images[:, warm:].to(device), joints[:, warm:].to(device)
                 image_steps = None
                 if cfg.image_loss_share < 1.0:  # the steps whose next image enters the loss, drawn afresh per batch

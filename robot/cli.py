@@ -32,9 +32,11 @@ def _train(args: argparse.Namespace) -> None:
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
-                 feedback_joints=None if args.feedback_joints is None else _fed_joints(args.feedback_joints),
+                 feedback_joints=None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints"),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
+                 point_loss_weight=args.point_loss_weight, joint_shift=args.joint_shift,
+                 joint_shift_joints=None if args.shift_joints is None else _named_joints(args.shift_joints, "--shift-joints"),
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
     check = None
@@ -96,11 +98,12 @@ def _indices(text: str) -> tuple[int, ...]:
         raise ValueError(f"joint indices: {text!r} is not a comma-separated list of integers") from None
 
 
-def _fed_joints(text: str) -> tuple[int, ...]:
-    """--feedback-joints: at least one index; TrainConfig reads none as every joint, which "" must not mean."""
+def _named_joints(text: str, flag: str) -> tuple[int, ...]:
+    """--feedback-joints, --shift-joints: at least one index; TrainConfig reads none as every joint, which "" must
+    not mean."""
     joints = _indices(text)
     if not joints:
-        raise ValueError("--feedback-joints: names no joint (leave it out to feed back every joint)")
+        raise ValueError(f"{flag}: names no joint (leave it out for every joint)")
     return joints
 
 
@@ -320,6 +323,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "lambda * one + (1 - lambda) * one of its nearest with lambda ~ U(0, 1), points and joints alike, to "
                    "show the core what lies between its taught positions (0: none, the default; the lessons must "
                    "share timing)")
+    p.add_argument("--joint-shift", type=float, help="move each window's input joints by a constant N(0, S) per joint "
+                   "([0, 1] scale; targets clean), so that no move is timed by a reading that is off for a while (0: "
+                   "none, the default)")
+    p.add_argument("--shift-joints", metavar="I,J,...", help="the joints --joint-shift moves (default: all)")
+    p.add_argument("--point-loss-weight", type=float, help="weight of the attention points' prediction loss (default "
+                   "0.1, as EIPL; the joint loss weighs 1)")
     p.add_argument("--cache-copies", type=int, help="augmented copies of each sequence encoded for the frozen phase")
     p.add_argument("--lr", type=float, help="Adam's learning rate (default: the preset's; EIPL: 1e-3)")
     p.add_argument("--checkpoint-every", type=int, help="epochs between checkpoints (default: the preset's)")

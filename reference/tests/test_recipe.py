@@ -9,9 +9,10 @@ import pytest
 import torch
 from torch import nn
 
-from reference.augment import augment, grayscale, mixed_lessons, random_erasing, shift_hue, shifted_points
+from reference.augment import (augment, grayscale, mixed_lessons, random_erasing, shift_hue, shifted_joints,
+                               shifted_points)
 from reference.config import MODEL_NAMES, TrainConfig, named_config
-from reference.model import DPLModel, eipl_init
+from reference.model import DPLModel, eipl_init, joint_mask
 from reference.train import load_checkpoint, train
 
 NONE = dict(erasing_p=0.0, brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0, image_noise_std=0.0, joint_noise_std=0.0)
@@ -142,3 +143,22 @@ def test_point_shift_moves_each_windows_points_by_one_draw_per_coordinate():
     before = gen.get_state()
     assert torch.equal(shifted_points(points, TrainConfig(), gen), points)
     assert torch.equal(gen.get_state(), before)
+
+
+def test_joint_shift_moves_only_the_named_joints_by_one_draw_per_window():
+    joints = torch.rand(400, 50, 8)
+    gen = torch.Generator().manual_seed(0)
+    mask = joint_mask((7,), 8, "joint")
+    offset = shifted_joints(joints, mask, TrainConfig(joint_shift=0.15), gen) - joints
+    assert torch.allclose(offset, offset[:, :1].expand_as(offset), atol=1e-6)  # the same for every step of a window
+    assert torch.equal(offset[..., :7], torch.zeros_like(offset[..., :7]))  # the arm's joints untouched
+    assert offset[:, 0, 7].std().item() == pytest.approx(0.15, rel=0.1)  # 400 draws
+    assert offset[:, 0, 7].abs().min().item() > 0
+    before = gen.get_state()  # no shift: nothing moves, nothing drawn, so earlier runs stay bit-identical
+    assert torch.equal(shifted_joints(joints, mask, TrainConfig(), gen), joints)
+    assert torch.equal(gen.get_state(), before)
+
+
+def test_a_negative_joint_shift_is_refused():
+    with pytest.raises(ValueError, match="joint_shift: -0.1 is negative"):
+        TrainConfig(joint_shift=-0.1)

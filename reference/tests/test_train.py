@@ -356,13 +356,31 @@ def test_feedback_of_named_joints_only_feeds_those(tiny_data, tmp_path):
               progress=False)
 
 
-def test_cli_feedback_joints_must_name_one(tiny_data, tmp_path, capsys):
+@pytest.mark.parametrize("flags", [["--feedback", "1", "--feedback-joints", ""], ["--joint-shift", "0.1", "--shift-joints", ""]])
+def test_cli_joint_lists_must_name_one(tiny_data, tmp_path, capsys, flags):
     from reference.data import save_dataset
 
     save_dataset(tiny_data, tmp_path / "data")
     assert main(["train", "--model", "sarnnst", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"),
-                 "--epochs", "1", "--feedback", "1", "--feedback-joints", ""]) == 2
-    assert "--feedback-joints: names no joint" in capsys.readouterr().err
+                 "--epochs", "1", *flags]) == 2
+    assert f"{flags[2]}: names no joint" in capsys.readouterr().err
+
+
+def test_a_joint_shift_trains_before_and_after_freezing_and_resumes_exactly(tiny_data, tmp_path):
+    shifting = TrainConfig(**{**OVERFIT.__dict__, "epochs": 8, "window": 6, "burn_in": 3, "batch_size": 2,
+                              "checkpoint_every": 4, "cache_copies": 2, "freeze_vision_after": 2, "joint_shift": 0.2,
+                              "joint_shift_joints": [7]})
+    assert shifting.joint_shift_joints == (7,)
+    full = train(_config("hsarnn"), tiny_data, tmp_path / "full", shifting, progress=False)
+    train(_config("hsarnn"), tiny_data, tmp_path / "run", dataclasses.replace(shifting, epochs=4), progress=False)
+    resumed = train(_config("hsarnn"), tiny_data, tmp_path / "run", shifting, resume=True, progress=False)
+    _assert_same_weights(_weights(full.model), _weights(resumed.model))
+    plain = train(_config("hsarnn"), tiny_data, tmp_path / "plain", dataclasses.replace(shifting, joint_shift=0.0),
+                  progress=False)
+    assert not torch.equal(full.model.joint_head[0].weight, plain.model.joint_head[0].weight)
+    with pytest.raises(ValueError, match="joint_shift_joints: joint 8 is not among the 8 joints"):
+        train(_config("hsarnn"), tiny_data, tmp_path / "bad", dataclasses.replace(shifting, joint_shift_joints=(8,)),
+              progress=False)
 
 
 def test_learning_rate_schedule_is_a_cosine_fixed_in_epochs():

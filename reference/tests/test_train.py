@@ -356,6 +356,16 @@ def test_feedback_of_named_joints_only_feeds_those(tiny_data, tmp_path):
               progress=False)
 
 
+def test_cli_loss_weight_and_joint_shift_reach_the_run_record(tiny_data, tmp_path):
+    from reference.data import save_dataset
+
+    save_dataset(tiny_data, tmp_path / "data")
+    assert main(["train", "--model", "sarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"),
+                 "--epochs", "1", "--point-loss-weight", "0.01", "--joint-shift", "0.1", "--shift-joints", "7"]) == 0
+    recorded = json.loads((tmp_path / "run" / "run.json").read_text())["train"]
+    assert (recorded["point_loss_weight"], recorded["joint_shift"], recorded["joint_shift_joints"]) == (0.01, 0.1, [7])
+
+
 @pytest.mark.parametrize("flags", [["--feedback", "1", "--feedback-joints", ""], ["--joint-shift", "0.1", "--shift-joints", ""]])
 def test_cli_joint_lists_must_name_one(tiny_data, tmp_path, capsys, flags):
     from reference.data import save_dataset

@@ -99,6 +99,7 @@ class Trial:
     success: bool
     reason: str
     cups_grasped: int
+    carried: list[str]  # "cup0 with cup1": a cup that went up with the held one (StackingTask.carried)
     commanded: np.ndarray
     measured: np.ndarray
     points: np.ndarray  # (steps, 2k) attention points of each input image
@@ -126,8 +127,9 @@ def run_trial(task: StackingTask, agent, position: str, trial: int, config: Eval
             frames.append(image)
     task.advance(config.settle_seconds)
     outcome = task.outcome()
-    return Trial(outcome.success, outcome.reason, len(task.grasped), np.array(commanded), np.array(measured), np.array(points),
-                 frames, np.array(latencies))
+    carried = [f"cup{cup} with cup{held}" for cup, held in sorted(task.carried)]
+    return Trial(outcome.success, outcome.reason, len(task.grasped), carried, np.array(commanded), np.array(measured),
+                 np.array(points), frames, np.array(latencies))
 
 
 def evaluate(model_path: str | Path, backend: str, out: str | Path, config: EvalConfig = EvalConfig(),
@@ -155,6 +157,7 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
             results["positions"][position] = {
                 "taught": position in TAUGHT, "success_rate": float(np.mean(successes)), "successes": successes,
                 "reasons": [t.reason for t in trials], "cups_grasped": [t.cups_grasped for t in trials],
+                "carried": [t.carried for t in trials],
                 "latency_ms": [{"p50": float(np.percentile(t.latencies, 50) * 1e3),
                                 "p99": float(np.percentile(t.latencies, 99) * 1e3)} for t in trials]}
             write_trials(out / "trajectories", TrialSet(agent.name, position, np.stack([t.commanded for t in trials]),
@@ -172,7 +175,7 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     results["latency_ms"] = {"p50": float(np.percentile(all_latency, 50)), "p99": float(np.percentile(all_latency, 99))}
     (out / f"{agent.name}.json").write_text(json.dumps(results, indent=1) + "\n")
     rows = collect_results(out)
-    (out / "table.md").write_text(success_table(rows) + "\n" + grasp_table(rows))
+    (out / "table.md").write_text(success_table(rows) + "\n" + grasp_table(rows) + "\n" + carried_table(rows))
     return results
 
 
@@ -211,6 +214,13 @@ def grasp_table(rows: list[dict]) -> str:
     """Cups grasped per trial (0..3), mean per start position: how far the trials got, success or not."""
     return ("Cups grasped per trial (of 3), mean\n\n"
             + _position_table(rows, lambda r, p: float(np.mean(r["positions"][p]["cups_grasped"])), ".1f"))
+
+
+def carried_table(rows: list[dict]) -> str:
+    """Trials in which a cup went up with the held one: the nested cup below, wedged in it when the hand went on
+    down after taking it (1 mm is enough). Results written before the count was kept have none."""
+    return ("Trials in which a nested cup went up with the held one (count per position)\n\n"
+            + _position_table(rows, lambda r, p: float(sum(bool(c) for c in r["positions"][p].get("carried", []))), ".1f"))
 
 
 def write_attention_gif(trial: Trial, path: Path, every: int = 4, scale: int = 3) -> Path:

@@ -22,6 +22,10 @@ model is tuned far from its defaults, and the task is about where the arm
 goes, not about friction. The rule cannot grasp a cup the fingers are not
 around, so a model that misses still fails.
 
+A cup not held that rises 2 cm above where it stood when the held one was taken is recorded in `carried`:
+the nested cup below, wedged in the held one when the hand went on down after taking it (1 mm is enough). It
+is a record for the evaluation, not a rule: the trial goes on and is judged as before.
+
 Success (judged from the cup poses, once the gripper has let go): two cups
 stand on the table (mouth below 5 mm, tilt below 10 degrees) with their centres
 6.5 to 11 cm apart, and the third stands upright on them (mouth at least 8 cm
@@ -41,6 +45,9 @@ GRASP_MARGIN = 0.003
 RELEASE_MARGIN = 0.004
 AXIS_TOLERANCE = 0.012
 CLOSING = 0.001  # a gripper command this close to fully open is an open hand's (a finger pressed out reads wider)
+# m: a cup not held that rises this far above where it stood when the held cup was taken went up with it (the
+# nested cup below, wedged in the held one when the hand pressed down after taking it; a lift jostles it by 3 to 8 mm)
+CARRIED_RISE = 0.02
 
 
 @dataclass
@@ -63,6 +70,8 @@ class StackingTask:
         self.tcp = self.model.body("tcp").id
         self.finger = self.model.joint("finger_joint1").qposadr[0]
         self.held: int | None = None
+        self.carried: set[tuple[int, int]] = set()  # (cup, held cup): a cup that went up with the held one
+        self._rest = np.zeros(self.cups)  # every cup's mouth height when the held cup was taken
 
     def close(self) -> None:
         self.renderer.close()
@@ -73,6 +82,7 @@ class StackingTask:
         self.data.eq_active[self.welds] = 0
         self.held = None
         self.grasped: set[int] = set()  # every cup attached since reset: how far a failed trial got
+        self.carried = set()
         self.servo.reset()
         self.advance(0.3)  # let the stack settle with the arm held still
 
@@ -101,6 +111,10 @@ class StackingTask:
         for _ in range(int(round(seconds / self.model.opt.timestep))):
             self.servo.physics_step()
             self._grasp_rule()
+        if self.held is not None:
+            for i in range(self.cups):
+                if i != self.held and self.cup_pose(i)[0][2] - self._rest[i] > CARRIED_RISE:
+                    self.carried.add((i, self.held))
 
     def play(self, commands: np.ndarray, period: float) -> np.ndarray:
         """Sends the commands open loop, one every `period` seconds; the measured joints just before each."""
@@ -166,6 +180,7 @@ class StackingTask:
         self.data.eq_active[eq] = 1
         self.held = i
         self.grasped.add(i)
+        self._rest = np.array([self.cup_pose(k)[0][2] for k in range(self.cups)])
 
     def outcome(self) -> Outcome:
         if self.held is not None:

@@ -22,7 +22,8 @@ model is tuned far from its defaults, and the task is about where the arm
 goes, not about friction. The rule cannot grasp a cup the fingers are not
 around, so a model that misses still fails.
 
-A cup not held that rises 2 cm above where it stood when the held one was taken is recorded in `carried`:
+A cup not held that rises 2 cm above where it stood when the held one was taken, upright (tilted by less than
+30 degrees), is recorded in `carried`:
 the nested cup below, wedged in the held one when the hand went on down after taking it (1 mm is enough). It
 is a record for the evaluation, not a rule: the trial goes on and is judged as before.
 
@@ -48,6 +49,7 @@ CLOSING = 0.001  # a gripper command this close to fully open is an open hand's 
 # m: a cup not held that rises this far above where it stood when the held cup was taken went up with it (the
 # nested cup below, wedged in the held one when the hand pressed down after taking it; a lift jostles it by 3 to 8 mm)
 CARRIED_RISE = 0.02
+CARRIED_UPRIGHT = np.cos(np.radians(30))  # and it stays upright (tilted by less than 30 degrees)
 
 
 @dataclass
@@ -113,7 +115,9 @@ class StackingTask:
             self._grasp_rule()
         if self.held is not None:
             for i in range(self.cups):
-                if i != self.held and self.cup_pose(i)[0][2] - self._rest[i] > CARRIED_RISE:
+                mouth, axis = self.cup_pose(i)
+                # upright: a cup knocked over raises its mouth's centre too, by up to its radius
+                if i != self.held and mouth[2] - self._rest[i] > CARRIED_RISE and axis[2] > CARRIED_UPRIGHT:
                     self.carried.add((i, self.held))
 
     def play(self, commands: np.ndarray, period: float) -> np.ndarray:

@@ -165,3 +165,18 @@ def test_a_hand_that_goes_on_down_after_taking_the_middle_cup_lifts_the_bottom_o
     else:
         assert task.carried == set()
         assert task.outcome().success, task.outcome().reason
+
+
+@pytest.mark.parametrize("tipped", [False, True])
+def test_carried_is_a_cup_raised_upright_not_one_knocked_over(task, tipped):
+    """With a cup held, a cup 3 cm above where it stood, upright, counts as carried; one lying on its side (its
+    mouth's centre 3.9 cm up too) does not."""
+    from robot.scene import cup_qpos
+
+    task.reset("C", HOME)
+    task._attach(2)  # held where it stands, so the weld pulls nothing
+    pose = cup_qpos(task.model, 0)
+    task.data.qpos[pose] = [0.3, 0.2, 0.039, np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0] if tipped \
+        else [0.3, 0.2, 0.03, 1.0, 0.0, 0.0, 0.0]
+    task.advance(task.model.opt.timestep)
+    assert task.carried == (set() if tipped else {(0, 2)})

@@ -22,10 +22,10 @@ model is tuned far from its defaults, and the task is about where the arm
 goes, not about friction. The rule cannot grasp a cup the fingers are not
 around, so a model that misses still fails.
 
-A cup not held that rises 2 cm above where it stood when the held one was taken, upright (tilted by less than
-30 degrees), is recorded in `carried`:
-the nested cup below, wedged in the held one when the hand went on down after taking it (1 mm is enough). It
-is a record for the evaluation, not a rule: the trial goes on and is judged as before.
+A cup not held that rises 2 cm above where it stood when the held one was taken, and stays upright (tilted
+by less than 30 degrees), is recorded in `carried`: the nested cup below, wedged in the held one when the hand
+went on down after taking it (1 mm is enough). It is a record for the evaluation, not a rule: the trial goes
+on and is judged as before.
 
 Success (judged from the cup poses, once the gripper has let go): two cups
 stand on the table (mouth below 5 mm, tilt below 10 degrees) with their centres
@@ -113,12 +113,13 @@ class StackingTask:
         for _ in range(int(round(seconds / self.model.opt.timestep))):
             self.servo.physics_step()
             self._grasp_rule()
-        if self.held is not None:
-            for i in range(self.cups):
-                mouth, axis = self.cup_pose(i)
-                # upright: a cup knocked over raises its mouth's centre too, by up to its radius
-                if i != self.held and mouth[2] - self._rest[i] > CARRIED_RISE and axis[2] > CARRIED_UPRIGHT:
-                    self.carried.add((i, self.held))
+        if self.held is None:
+            return
+        for i in set(range(self.cups)) - {self.held}:
+            mouth, axis = self.cup_pose(i)
+            # upright: a cup knocked over raises its mouth's centre too, by up to its radius
+            if mouth[2] - self._rest[i] > CARRIED_RISE and axis[2] > CARRIED_UPRIGHT:
+                self.carried.add((i, self.held))
 
     def play(self, commands: np.ndarray, period: float) -> np.ndarray:
         """Sends the commands open loop, one every `period` seconds; the measured joints just before each."""

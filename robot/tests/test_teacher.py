@@ -140,23 +140,23 @@ def test_a_hand_that_goes_on_down_after_taking_the_middle_cup_lifts_the_bottom_o
     """The nested cups wedge: the teacher's commands at C, except that for 8 periods after the middle cup (cup1) is
     taken the hand is sent press_mm lower (by IK), wedge the bottom cup (cup0) in it, and the lift carries both, so
     the top cup later lands nested on them ("not on top of the two"); the same commands without the press stack.
-    Measured: 1 mm is enough, 0.5 mm is not (the models' failures of this kind press 1 to 8 mm)."""
-    from robot.analyze import ARM_URDF, HAND_FRAME
+    Measured: 1 mm is enough, 0.5 mm is not (the models' failures of this kind press 1 to 11 mm)."""
     from robot.fk_pinocchio import PinocchioFK
     from robot.ik import ArmIK
+    from robot.urdf import ARM_URDF, HAND_FRAME
 
     fk = PinocchioFK(ARM_URDF)
     ik = ArmIK(fk)
     task.reset("C", HOME)
-    taken = None
+    taken, pressed = None, None  # the period the middle cup was taken in; the hand's target below it
     for t, command in enumerate(demo_c.commands):
         if taken is not None and t < taken + 8:
-            hand, _ = fk.forward(demo_c.commands[taken][None], HAND_FRAME)
-            command = np.r_[ik.solve(hand[0] - [0.0, 0.0, press_mm / 1000], seed=command[:7]), command[7]]
+            command = np.r_[ik.solve(pressed, seed=command[:7]), command[7]]
         task.command(command, 0.1)
         task.advance(0.1)
         if taken is None and task.held == 1:
             taken = t
+            pressed = fk.forward(demo_c.commands[taken][None], HAND_FRAME)[0][0] - [0.0, 0.0, press_mm / 1000]
     task.advance(1.0)
     assert taken is not None, "the middle cup was never taken: the test shows nothing"
     if press_mm:

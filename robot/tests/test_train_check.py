@@ -4,6 +4,7 @@ loop during training (in processes of their own), on a tiny run."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from robot.cli import main
 from reference.data import save_dataset, synthetic_dataset
@@ -22,3 +23,25 @@ def test_train_with_closed_loop_check_logs_success_and_keeps_best(tmp_path):
         assert 0.0 <= row[f"closed_loop_{key}"] <= (3.0 if "cups" in key else 1.0), key
     assert (tmp_path / "run" / "best.safetensors").is_file()
     assert load_checkpoint(tmp_path / "run")["best"]["epoch"] == 1
+
+
+def test_closed_loop_check_runs_its_trials_at_the_seed_it_is_given(tmp_path, monkeypatch):
+    import subprocess
+
+    from robot.cli import _closed_loop
+
+    commands = []
+
+    def fake_eval(command, **_):
+        commands.append(command)
+        out = Path(command[command.index("--out") + 1])
+        out.mkdir(parents=True)
+        positions = {"A": {"success_rate": 0.5, "cups_grasped": [3, 1]}}
+        (out / "m.json").write_text(json.dumps({"average_success_rate": 0.5, "positions": positions}))
+        return subprocess.CompletedProcess(command, 0, "", "")
+
+    monkeypatch.setattr(subprocess, "run", fake_eval)
+    metrics = _closed_loop(tmp_path / "m.safetensors", "A", (1.0,), 2, seed=7)
+    (command,) = commands
+    assert command[command.index("--seed") + 1] == "7" and command[command.index("--trials") + 1] == "2"
+    assert metrics["success"] == 0.5 and metrics["cups_grasped"] == 2.0

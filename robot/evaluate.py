@@ -100,6 +100,7 @@ class Trial:
     reason: str
     cups_grasped: int
     carried: list[str]  # "cup0 with cup1": a cup that went up with the held one (StackingTask.carried)
+    sunk_mm: float  # the deepest any cup went below its settled height before the first lift (StackingTask.sunk)
     commanded: np.ndarray
     measured: np.ndarray
     points: np.ndarray  # (steps, 2k) attention points of each input image
@@ -128,7 +129,8 @@ def run_trial(task: StackingTask, agent, position: str, trial: int, config: Eval
     task.advance(config.settle_seconds)
     outcome = task.outcome()
     carried = [f"cup{cup} with cup{held}" for cup, held in sorted(task.carried)]
-    return Trial(outcome.success, outcome.reason, len(task.grasped), carried, np.array(commanded), np.array(measured),
+    return Trial(outcome.success, outcome.reason, len(task.grasped), carried, float(task.sunk.max() * 1e3),
+                 np.array(commanded), np.array(measured),
                  np.array(points), frames, np.array(latencies))
 
 
@@ -157,7 +159,7 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
             results["positions"][position] = {
                 "taught": position in TAUGHT, "success_rate": float(np.mean(successes)), "successes": successes,
                 "reasons": [t.reason for t in trials], "cups_grasped": [t.cups_grasped for t in trials],
-                "carried": [t.carried for t in trials],
+                "carried": [t.carried for t in trials], "sunk_mm": [t.sunk_mm for t in trials],
                 "latency_ms": [{"p50": float(np.percentile(t.latencies, 50) * 1e3),
                                 "p99": float(np.percentile(t.latencies, 99) * 1e3)} for t in trials]}
             write_trials(out / "trajectories", TrialSet(agent.name, position, np.stack([t.commanded for t in trials]),
@@ -175,7 +177,8 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     results["latency_ms"] = {"p50": float(np.percentile(all_latency, 50)), "p99": float(np.percentile(all_latency, 99))}
     (out / f"{agent.name}.json").write_text(json.dumps(results, indent=1) + "\n")
     rows = collect_results(out)
-    (out / "table.md").write_text(success_table(rows) + "\n" + grasp_table(rows) + "\n" + carried_table(rows))
+    (out / "table.md").write_text(success_table(rows) + "\n" + grasp_table(rows) + "\n" + carried_table(rows)
+                                  + "\n" + sunk_table(rows))
     return results
 
 
@@ -221,6 +224,14 @@ def carried_table(rows: list[dict]) -> str:
     down after taking it (1 mm is enough). Results written before the count was kept have none."""
     return ("Trials in which a nested cup went up with the held one (count per position)\n\n"
             + _position_table(rows, lambda r, p: float(sum(bool(c) for c in r["positions"][p].get("carried", []))), ".1f"))
+
+
+def sunk_table(rows: list[dict]) -> str:
+    """How far the hand pushed the stack down before its first lift: the deepest any cup went below its settled
+    height (mean over trials). The teacher, replayed, pushes it about 0.1 mm. Results written before the
+    measure was kept have none."""
+    return ("Deepest a cup sank into the stack before the first lift (mm, mean)\n\n"
+            + _position_table(rows, lambda r, p: float(np.mean(r["positions"][p].get("sunk_mm", [np.nan]))), ".2f"))
 
 
 def write_attention_gif(trial: Trial, path: Path, every: int = 4, scale: int = 3) -> Path:

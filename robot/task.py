@@ -24,7 +24,10 @@ around, so a model that misses still fails.
 
 A cup not held that rises 2 cm above where it stood when the held one was taken, and stays upright (tilted
 by less than 30 degrees), is recorded in `carried`: the nested cup below, wedged in the held one when the hand
-went on down after taking it (1 mm is enough). It is a record for the evaluation, not a rule: the trial goes
+went on down after taking it (1 mm is enough). `sunk` is how far each cup went below where it settled at reset
+before the first lift (until a cup rises 5 mm above it): a hand that comes down on the stack on its way to the
+top cup pushes the cups into each other, and they can wedge before any cup is held. (Not "before the first
+grasp": a hand that dips past the top cup's wall takes and drops it within a period.) Both are records for the evaluation, not rules: the trial goes
 on and is judged as before.
 
 Success (judged from the cup poses, once the gripper has let go): two cups
@@ -49,6 +52,7 @@ CLOSING = 0.001  # a gripper command this close to fully open is an open hand's 
 # m: a cup not held that rises this far above where it stood when the held cup was taken went up with it (the
 # nested cup below, wedged in the held one when the hand pressed down after taking it; a lift jostles it by 3 to 8 mm)
 CARRIED_RISE = 0.02
+FIRST_LIFT = 0.005  # a cup this far above its settled height ends the record of how far the stack sank
 CARRIED_UPRIGHT = np.cos(np.radians(30))  # and it stays upright (tilted by less than 30 degrees)
 
 
@@ -74,6 +78,8 @@ class StackingTask:
         self.held: int | None = None
         self.carried: set[tuple[int, int]] = set()  # (cup, held cup): a cup that went up with the held one
         self._rest = np.zeros(self.cups)  # every cup's mouth height when the held cup was taken
+        self.sunk = np.zeros(self.cups)  # metres each cup went below its settled height before the first lift
+        self._settled: np.ndarray | None = None  # every cup's mouth height once the stack settled at reset
 
     def close(self) -> None:
         self.renderer.close()
@@ -85,8 +91,11 @@ class StackingTask:
         self.held = None
         self.grasped: set[int] = set()  # every cup attached since reset: how far a failed trial got
         self.carried = set()
+        self.sunk = np.zeros(self.cups)
+        self._settled = None
         self.servo.reset()
         self.advance(0.3)  # let the stack settle with the arm held still
+        self._settled = np.array([self.cup_pose(i)[0][2] for i in range(self.cups)])
 
     @property
     def time(self) -> float:
@@ -113,6 +122,12 @@ class StackingTask:
         for _ in range(int(round(seconds / self.model.opt.timestep))):
             self.servo.physics_step()
             self._grasp_rule()
+        if self._settled is not None:
+            heights = np.array([self.cup_pose(i)[0][2] for i in range(self.cups)])
+            if (heights - self._settled).max() > FIRST_LIFT:
+                self._settled = None
+            else:
+                self.sunk = np.maximum(self.sunk, self._settled - heights)
         if self.held is None:
             return
         for i in set(range(self.cups)) - {self.held}:

@@ -54,9 +54,11 @@ def test_evaluate_writes_table_trajectories_and_gif(artifacts, tmp_path):
     on_disk = json.loads((tmp_path / "sarnn.json").read_text())
     assert on_disk["average_success_rate"] == result["average_success_rate"]
     table = (tmp_path / "table.md").read_text()
-    assert table.count("| sarnn |") == 3 and "C*" in table and "Cups grasped" in table
+    assert table.count("| sarnn |") == 4 and "C*" in table and "Cups grasped" in table
     assert all(0 <= n <= 3 for n in on_disk["positions"]["C"]["cups_grasped"])
     assert len(on_disk["positions"]["C"]["carried"]) == 2 and "nested cup went up" in table
+    assert len(on_disk["positions"]["C"]["sunk_mm"]) == 2 and "sank into the stack" in table
+    assert all(s >= 0 for s in on_disk["positions"]["C"]["sunk_mm"])
     trials = read_trials(tmp_path / "trajectories" / "sarnn" / "C.npz")
     assert trials.commanded.shape == (2, 30, 8) and trials.rate_hz == 30.0
     assert (tmp_path / "sarnn_C.gif").stat().st_size > 1000

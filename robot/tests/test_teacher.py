@@ -159,12 +159,37 @@ def test_a_hand_that_goes_on_down_after_taking_the_middle_cup_lifts_the_bottom_o
             pressed = fk.forward(demo_c.commands[taken][None], HAND_FRAME)[0][0] - [0.0, 0.0, press_mm / 1000]
     task.advance(1.0)
     assert taken is not None, "the middle cup was never taken: the test shows nothing"
+    assert task.sunk.max() < 2e-4, task.sunk  # the teacher's approach does not push the stack; a press after a grasp is not counted
     if press_mm:
         assert task.carried == {(0, 1)}
         assert not task.outcome().success
     else:
         assert task.carried == set()
         assert task.outcome().success, task.outcome().reason
+
+
+def test_sunk_is_how_far_a_cup_went_below_its_settled_height_before_the_first_lift(task):
+    """The top cup set on the table (its settled height, nested, less the bottom cup's) has sunk by the difference;
+    once a cup has risen 5 mm, cups moved further down are not counted."""
+    from robot.scene import cup_qpos
+
+    task.reset("C", HOME)
+    settled = [task.cup_pose(i)[0][2] for i in range(3)]
+    assert task.sunk.max() == 0.0
+    top, bottom = cup_qpos(task.model, 2), cup_qpos(task.model, 0)
+    task.data.qpos[top] = [0.3, 0.2, task.data.qpos[bottom][2], 1.0, 0.0, 0.0, 0.0]
+    task.advance(task.model.opt.timestep)
+    assert task.sunk[2] == pytest.approx(settled[2] - task.cup_pose(2)[0][2])
+    assert task.sunk[2] == pytest.approx(settled[2] - settled[0], abs=1e-3) and task.sunk[2] > 0.015
+    assert task.sunk[:2].max() < 1e-4
+    before = task.sunk.copy()
+    middle = cup_qpos(task.model, 1)
+    task.data.qpos[middle.start + 2] += 0.006
+    task.advance(task.model.opt.timestep)
+    task.data.qpos[middle] = [0.45, 0.2, task.data.qpos[bottom][2], 1.0, 0.0, 0.0, 0.0]
+    task.advance(task.model.opt.timestep)
+    assert settled[1] - task.cup_pose(1)[0][2] > 0.005, "the middle cup did not go down: the test shows nothing"
+    np.testing.assert_array_equal(task.sunk, before)
 
 
 @pytest.mark.parametrize("tipped", [False, True])

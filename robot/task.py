@@ -27,8 +27,8 @@ by less than 30 degrees), is recorded in `carried`: the nested cup below, wedged
 went on down after taking it (1 mm is enough). `sunk` is how far each cup went below where it settled at reset
 before the first lift (until a cup rises 5 mm above it): a hand that comes down on the stack on its way to the
 top cup pushes the cups into each other, and they can wedge before any cup is held. (Not "before the first
-grasp": a hand that dips past the top cup's wall takes and drops it within a period.) Both are records for the evaluation, not rules: the trial goes
-on and is judged as before.
+grasp": a hand that dips past the top cup's wall takes and drops it within a period.) Both are records for the
+evaluation, not rules: the trial goes on and is judged as before.
 
 Success (judged from the cup poses, once the gripper has let go): two cups
 stand on the table (mouth below 5 mm, tilt below 10 degrees) with their centres
@@ -52,8 +52,8 @@ CLOSING = 0.001  # a gripper command this close to fully open is an open hand's 
 # m: a cup not held that rises this far above where it stood when the held cup was taken went up with it (the
 # nested cup below, wedged in the held one when the hand pressed down after taking it; a lift jostles it by 3 to 8 mm)
 CARRIED_RISE = 0.02
-FIRST_LIFT = 0.005  # a cup this far above its settled height ends the record of how far the stack sank
 CARRIED_UPRIGHT = np.cos(np.radians(30))  # and it stays upright (tilted by less than 30 degrees)
+FIRST_LIFT = 0.005  # m: a cup this far above its settled height ends the record of how far the stack sank
 
 
 @dataclass
@@ -79,7 +79,8 @@ class StackingTask:
         self.carried: set[tuple[int, int]] = set()  # (cup, held cup): a cup that went up with the held one
         self._rest = np.zeros(self.cups)  # every cup's mouth height when the held cup was taken
         self.sunk = np.zeros(self.cups)  # metres each cup went below its settled height before the first lift
-        self._settled: np.ndarray | None = None  # every cup's mouth height once the stack settled at reset
+        # every cup's mouth height once the stack settled at reset; None while settling and after the first lift
+        self._settled: np.ndarray | None = None
 
     def close(self) -> None:
         self.renderer.close()
@@ -95,7 +96,7 @@ class StackingTask:
         self._settled = None
         self.servo.reset()
         self.advance(0.3)  # let the stack settle with the arm held still
-        self._settled = np.array([self.cup_pose(i)[0][2] for i in range(self.cups)])
+        self._settled = self._mouth_heights()
 
     @property
     def time(self) -> float:
@@ -105,6 +106,9 @@ class StackingTask:
         """Mouth centre (3,) and axis (3,) of cup i."""
         body = self.data.body(f"cup{i}")
         return body.xpos.copy(), body.xmat.reshape(3, 3)[:, 2].copy()
+
+    def _mouth_heights(self) -> np.ndarray:
+        return np.array([self.cup_pose(i)[0][2] for i in range(self.cups)])
 
     def observe(self, noise: float = 0.0, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Camera image (64, 64, 3) uint8 and measured joints (8,)."""
@@ -123,7 +127,7 @@ class StackingTask:
             self.servo.physics_step()
             self._grasp_rule()
         if self._settled is not None:
-            heights = np.array([self.cup_pose(i)[0][2] for i in range(self.cups)])
+            heights = self._mouth_heights()
             if (heights - self._settled).max() > FIRST_LIFT:
                 self._settled = None
             else:
@@ -200,7 +204,7 @@ class StackingTask:
         self.data.eq_active[eq] = 1
         self.held = i
         self.grasped.add(i)
-        self._rest = np.array([self.cup_pose(k)[0][2] for k in range(self.cups)])
+        self._rest = self._mouth_heights()
 
     def outcome(self) -> Outcome:
         if self.held is not None:

@@ -141,12 +141,12 @@ def borrow_vision(model: DPLModel, artifact_path: str | os.PathLike) -> str:
 
 def start_from(model: DPLModel, artifact_path: str | os.PathLike) -> str:
     """Copies every weight of the artifact into `model` (TrainConfig.init_from) and returns the artifact's SHA-256.
-    The artifact's model config must be the model's."""
+    The artifact's model config must be the model's, but for the ST targets' width, which no weight depends on."""
     from .artifact import load_artifact
 
     source = load_artifact(artifact_path).model
     ours, theirs = dataclasses.asdict(model.config), dataclasses.asdict(source.config)
-    differ = sorted(k for k in ours if ours[k] != theirs.get(k))
+    differ = sorted(k for k in ours if ours[k] != theirs.get(k) and k != "st_sigma")
     if differ:
         raise ValueError(f"TrainConfig.init_from: {artifact_path}: its model config differs in {differ}")
     model.load_state_dict(source.state_dict())

@@ -28,7 +28,10 @@ def _train(args: argparse.Namespace) -> None:
         print(f"hsarnn train: note: {args.data}: {'; '.join(data.meta['assumed'].values())}", file=sys.stderr)
     _warn_if_recorded_on_another_arm(data.meta, args.data)
     _, _, joint_dim = data.shape
-    config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
+    if args.st_sigma is not None and not args.model.endswith("st"):
+        raise ValueError(f"--st-sigma: {args.model} has no Softmax Transformation (only sarnnst and hsarnnst do)")
+    widths = {} if args.st_sigma is None else {"st_sigma": args.st_sigma}
+    config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size, **widths)
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
@@ -316,6 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "and image decoder and keep them frozen from epoch 0 (only the core and heads train)")
     p.add_argument("--init-from", metavar="ARTIFACT", help="start from all of this artifact's weights (the same model), "
                    "with a fresh optimiser: a fine-tune; with --vision-from, the vision is then the donor's")
+    p.add_argument("--st-sigma", type=float, help="the Softmax Transformation's target width, normalised joint units "
+                   "(default 0.01, about 18 bins; ST models only); no weight depends on it, so --init-from may change it")
     p.add_argument("--ema", type=float, help="decay per update of a moving average of the weights, which the checks, "
                    "best.safetensors and an exported checkpoint then use (0: none, the default)")
     p.add_argument("--point-shift", type=float, help="while the vision is frozen, move each window's attention points "

@@ -469,6 +469,25 @@ def test_a_fine_tune_starts_from_every_weight_of_the_artifact(tiny_data, tmp_pat
         train(_config("sarnn"), tiny_data, tmp_path / "other", still, progress=False)
 
 
+def test_a_fine_tune_may_narrow_the_st_targets_and_trains_on_the_narrower_ones(tiny_data, tmp_path):
+    from reference.artifact import export_checkpoint
+
+    source = train(_config("hsarnnst"), tiny_data, tmp_path / "source", SHORT, progress=False)
+    export_checkpoint(load_checkpoint(tmp_path / "source" / "checkpoint"), tmp_path / "source.safetensors")
+    still = TrainConfig(**{**SHORT.__dict__, "epochs": 1, "lr": 0.0, "init_from": str(tmp_path / "source.safetensors")})
+    same = train(_config("hsarnnst"), tiny_data, tmp_path / "same", still, progress=False)
+    narrow = train(named_config("hsarnnst", image_size=(24, 24), st_sigma=0.005), tiny_data, tmp_path / "narrow", still,
+                   progress=False)
+    _assert_same_weights(_weights(narrow.model), _weights(source.model))
+    assert narrow.model.config.st_sigma == 0.005 and narrow.model.softmax_transform.sigma == 0.005
+    # the same weights, judged against targets half as wide: a barely trained model's wide predictions are further
+    # from them
+    assert narrow.final_losses["joint_loss"] > same.final_losses["joint_loss"]
+    with pytest.raises(ValueError, match=r"its model config differs in \['st_bins'\]"):
+        train(named_config("hsarnnst", image_size=(24, 24), st_bins=1000), tiny_data, tmp_path / "bins", still,
+              progress=False)
+
+
 def test_the_moving_average_is_the_weights_averaged_per_update(tiny_data, tmp_path):
     from torch.optim.optimizer import register_optimizer_step_post_hook
 

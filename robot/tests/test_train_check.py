@@ -45,3 +45,12 @@ def test_closed_loop_check_runs_its_trials_at_the_seed_it_is_given(tmp_path, mon
     (command,) = commands
     assert command[command.index("--seed") + 1] == "7" and command[command.index("--trials") + 1] == "2"
     assert metrics["success"] == 0.5 and metrics["cups_grasped"] == 2.0
+
+
+def test_st_sigma_is_refused_for_a_model_without_the_softmax_transformation(tmp_path, capsys):
+    save_dataset(synthetic_dataset(sequences=1, steps=20, image_size=64, joint_dim=8, seed=1), tmp_path / "data")
+    code = main(["train", "--model", "hsarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"),
+                 "--preset", "quick", "--epochs", "1", "--st-sigma", "0.005"])
+    assert code == 2
+    assert "--st-sigma: hsarnn has no Softmax Transformation" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

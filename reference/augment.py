@@ -96,6 +96,23 @@ def shifted_joints(joints: torch.Tensor, mask: torch.Tensor, cfg: TrainConfig, g
     return joints + cfg.joint_shift * mask * torch.randn((joints.shape[0], 1, joints.shape[2]), generator=gen)
 
 
+def held_reading(joints: torch.Tensor) -> torch.Tensor:
+    """The fingers' (last joint's) reading on a held cup in lessons (N, T, D) that hold cups for much of their
+    time: its 10th percentile (the lowest readings are the fingers' overshoot as they open)."""
+    return torch.quantile(joints[..., -1].flatten(), 0.1)
+
+
+def stalled_fingers(joints: torch.Tensor, held: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """(B, T, D) joint inputs whose fingers (the last joint) read no lower than `held` plus one draw of
+    U(0, cfg.finger_stall) per window: a grasp that stalls that much wider (TrainConfig.finger_stall)."""
+    if not cfg.finger_stall:
+        return joints
+    floor = held + cfg.finger_stall * torch.rand((joints.shape[0], 1), generator=gen)
+    out = joints.clone()
+    out[..., -1] = torch.maximum(out[..., -1], floor)
+    return out
+
+
 def shifted_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
     """(B, T, 2k) attention points, each coordinate of each window moved by one Gaussian draw of std
     `cfg.point_shift` for all its steps: the scene's objects a little elsewhere, and the lesson's joints the same."""

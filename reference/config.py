@@ -169,6 +169,12 @@ class TrainConfig:
     # its moves by such a reading (0: none, as EIPL).
     joint_shift: float = 0.0
     joint_shift_joints: tuple[int, ...] = ()
+    # Each window's (or sequence's) finger input (the last joint) held no lower than the lessons' reading on a held
+    # cup plus one draw of U(0, finger_stall) ([0, 1] scale), targets clean: fingers that close on a cup off the
+    # hand's axis along the fingers stall wider (the far finger meets the wall at radius + offset, about 1 mm of
+    # reading per mm), and a model that replays its lesson meets cups standing up to 6 mm from the lesson's
+    # (0: none, as EIPL).
+    finger_stall: float = 0.0
     # While frozen, the share of windows that are a mix of two lessons: lambda * this lesson + (1 - lambda) * another,
     # lambda uniform in [0, 1], for the cached points and the joints alike (inputs and targets), so that the core
     # is shown what lies between its lessons; the other lesson is one of its nearest in joint space
@@ -230,6 +236,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
         if self.joint_shift < 0:
             raise ValueError(f"TrainConfig.joint_shift: {self.joint_shift} is negative")
+        if self.finger_stall < 0:
+            raise ValueError(f"TrainConfig.finger_stall: {self.finger_stall} is negative")
         if not 0.0 <= self.ema < 1.0:
             raise ValueError(f"TrainConfig.ema: {self.ema} is not in [0, 1)")
         if self.freeze_vision_after < 0 or self.cache_copies < 1:

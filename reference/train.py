@@ -28,7 +28,7 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from .augment import augment, mixed_lessons, noisy_joints, shifted_joints, shifted_points
+from .augment import augment, held_reading, mixed_lessons, noisy_joints, shifted_joints, shifted_points, stalled_fingers
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .durable import write_atomically
@@ -449,6 +449,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     if not cfg.channels_last:
         images_all = images_all.contiguous()
     joints_all = dataset.joint_tensor()
+    held = held_reading(joints_all)
     train_model: torch.nn.Module = model
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel
@@ -506,7 +507,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                     points, joints = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
                                                    joints_all[partners[:, None], span], cfg.mix, gen)
                 points = shifted_points(points, cfg, gen)
-                x_joints = shifted_joints(noisy_joints(joints, cfg, gen), shift_mask, cfg, gen).to(device)
+                x_joints = noisy_joints(stalled_fingers(joints, held, cfg, gen), cfg, gen)
+                x_joints = shifted_joints(x_joints, shift_mask, cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
                 if warm:
@@ -516,7 +518,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 parts = {"image_loss": torch.zeros(()), **core_losses(model, joint_out, dec_points, points[:, warm:], joints)}
             else:
                 images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
-                x_images, x_joints = augment(images, joints, cfg, gen)
+                x_images, x_joints = augment(images, stalled_fingers(joints, held, cfg, gen), cfg, gen)
                 x_images, x_joints = x_images.to(device), shifted_joints(x_joints, shift_mask, cfg, gen).to(device)
                 images, joints = images[:, warm:].to(device), joints[:, warm:].to(device)
                 image_steps = None

@@ -38,7 +38,7 @@ def _train(args: argparse.Namespace) -> None:
                  feedback_joints=None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints"),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
-                 point_loss_weight=args.point_loss_weight, joint_shift=args.joint_shift,
+                 point_loss_weight=args.point_loss_weight, joint_shift=args.joint_shift, finger_stall=args.finger_stall,
                  joint_shift_joints=None if args.shift_joints is None else _named_joints(args.shift_joints, "--shift-joints"),
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
@@ -332,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--joint-shift", type=float, help="move each window's input joints by a constant N(0, S) per joint "
                    "([0, 1] scale; targets clean), so that no move is timed by a reading that is off for a while (0: "
                    "none, the default)")
+    p.add_argument("--finger-stall", type=float, help="hold each window's finger input (the last joint) no lower "
+                   "than the lessons' reading on a held cup plus U(0, S) ([0, 1] scale; targets clean): grasps that "
+                   "stall wider, as on a cup off the hand's axis (0: none, the default)")
     p.add_argument("--shift-joints", metavar="I,J,...", help="the joints --joint-shift moves (default: all)")
     p.add_argument("--point-loss-weight", type=float, help="weight of the attention points' prediction loss (default "
                    "0.1, as EIPL; the joint loss weighs 1)")

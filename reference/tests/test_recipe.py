@@ -9,8 +9,8 @@ import pytest
 import torch
 from torch import nn
 
-from reference.augment import (augment, grayscale, mixed_lessons, random_erasing, shift_hue, shifted_joints,
-                               shifted_points)
+from reference.augment import (augment, grayscale, held_reading, mixed_lessons, random_erasing, shift_hue,
+                               shifted_joints, shifted_points, stalled_fingers)
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init, joint_mask
 from reference.train import load_checkpoint, train
@@ -157,6 +157,41 @@ def test_joint_shift_moves_only_the_named_joints_by_one_draw_per_window():
     before = gen.get_state()  # no shift: nothing moves, nothing drawn, so earlier runs stay bit-identical
     assert torch.equal(shifted_joints(joints, mask, TrainConfig(), gen), joints)
     assert torch.equal(gen.get_state(), before)
+
+
+def _lessons_that_hold_cups(windows: int) -> torch.Tensor:
+    """Joints whose fingers (the last) read 0.1 while they hold a cup (steps 10 to 39 of 50), 0.9 open, with a
+    dip to 0.05 as they open (the overshoot) and rising steps between."""
+    joints = torch.rand(windows, 50, 8)
+    fingers = torch.full((50,), 0.9)
+    fingers[6:10] = torch.tensor([0.7, 0.5, 0.3, 0.15])
+    fingers[10:40] = 0.1
+    fingers[40:44] = torch.tensor([0.05, 0.3, 0.6, 0.8])
+    joints[..., 7] = fingers
+    return joints
+
+
+def test_the_held_reading_is_the_fingers_level_on_a_held_cup():
+    assert held_reading(_lessons_that_hold_cups(3)).item() == pytest.approx(0.1)
+
+
+def test_stalled_fingers_read_no_lower_than_the_held_level_plus_one_draw_per_window():
+    joints = _lessons_that_hold_cups(400)
+    gen = torch.Generator().manual_seed(0)
+    out = stalled_fingers(joints, torch.tensor(0.1), TrainConfig(finger_stall=0.5), gen)
+    assert torch.equal(out[..., :7], joints[..., :7])  # the arm's joints untouched
+    floors = out[:, 20, 7]  # mid-hold: the stalled reading itself
+    assert torch.equal(out[:, 10:40, 7], floors[:, None].expand(-1, 30))  # one level for the whole hold
+    assert floors.min().item() >= 0.1 and floors.max().item() <= 0.6
+    assert floors.mean().item() == pytest.approx(0.35, abs=0.02)  # U(0.1, 0.6) over 400 windows
+    # a reading above the window's level is the lesson's own: the open fingers, and the closing until they stall
+    assert torch.equal(out[:, :6, 7], joints[:, :6, 7])
+    assert torch.equal(out[..., 7], torch.maximum(joints[..., 7], floors[:, None]))
+    before = gen.get_state()  # none: nothing moves, nothing drawn, so earlier runs stay bit-identical
+    assert torch.equal(stalled_fingers(joints, torch.tensor(0.1), TrainConfig(), gen), joints)
+    assert torch.equal(gen.get_state(), before)
+    with pytest.raises(ValueError, match="finger_stall: -0.1 is negative"):
+        TrainConfig(finger_stall=-0.1)
 
 
 def test_a_negative_joint_shift_is_refused():

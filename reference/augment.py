@@ -102,15 +102,22 @@ def held_reading(joints: torch.Tensor) -> torch.Tensor:
     return torch.quantile(joints[..., -1].flatten(), 0.1)
 
 
-def stalled_fingers(joints: torch.Tensor, held: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
-    """(B, T, D) joint inputs whose fingers (the last joint) read no lower than `held` plus one draw of
-    U(0, cfg.finger_stall) per window: a grasp that stalls that much wider (TrainConfig.finger_stall)."""
+def stalled_fingers(joints: torch.Tensor, held: torch.Tensor, cfg: TrainConfig,
+                    gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Inputs and targets for (B, T, D) joints whose fingers (the last joint) stall at `held` plus one draw of
+    U(0, cfg.finger_stall) per window (TrainConfig.finger_stall): the input reads no lower than that level, and a
+    target after a stalled step is held there too, as the next reading would be, so the model learns to command
+    the stalled opening while it holds and an opening wider than it to let go. The closing's targets stay the
+    lesson's, below the level, so that the fingers go on closing until they stall."""
     if not cfg.finger_stall:
-        return joints
+        return joints, joints
     floor = held + cfg.finger_stall * torch.rand((joints.shape[0], 1), generator=gen)
-    out = joints.clone()
-    out[..., -1] = torch.maximum(out[..., -1], floor)
-    return out
+    fingers = joints[..., -1]
+    inputs, targets = joints.clone(), joints.clone()
+    inputs[..., -1] = torch.maximum(fingers, floor)
+    stalled = fingers[:, :-1] <= floor
+    targets[:, 1:, -1] = torch.where(stalled, torch.maximum(fingers[:, 1:], floor), fingers[:, 1:])
+    return inputs, targets
 
 
 def shifted_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:

@@ -169,11 +169,11 @@ class TrainConfig:
     # its moves by such a reading (0: none, as EIPL).
     joint_shift: float = 0.0
     joint_shift_joints: tuple[int, ...] = ()
-    # Each window's (or sequence's) finger input (the last joint) held no lower than the lessons' reading on a held
-    # cup plus one draw of U(0, finger_stall) ([0, 1] scale), targets clean: fingers that close on a cup off the
-    # hand's axis along the fingers stall wider (the far finger meets the wall at radius + offset, about 1 mm of
-    # reading per mm), and a model that replays its lesson meets cups standing up to 6 mm from the lesson's
-    # (0: none, as EIPL).
+    # Each window's (or sequence's) fingers (the last joint) stall at the lessons' reading on a held cup plus one
+    # draw of U(0, finger_stall) ([0, 1] scale): the input reads no lower, and the targets after a stalled step are
+    # held there too (reference.augment.stalled_fingers). Fingers that close on a cup off the hand's axis along
+    # them stall wider (the far finger meets the wall at radius + offset, about 1 mm of reading per mm), and a
+    # model that replays its lesson meets cups standing up to 6 mm from the lesson's (0: none, as EIPL).
     finger_stall: float = 0.0
     # While frozen, the share of windows that are a mix of two lessons: lambda * this lesson + (1 - lambda) * another,
     # lambda uniform in [0, 1], for the cached points and the joints alike (inputs and targets), so that the core

@@ -507,8 +507,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                     points, joints = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
                                                    joints_all[partners[:, None], span], cfg.mix, gen)
                 points = shifted_points(points, cfg, gen)
-                x_joints = noisy_joints(stalled_fingers(joints, held, cfg, gen), cfg, gen)
-                x_joints = shifted_joints(x_joints, shift_mask, cfg, gen).to(device)
+                x_joints, joints = stalled_fingers(joints, held, cfg, gen)
+                x_joints = shifted_joints(noisy_joints(x_joints, cfg, gen), shift_mask, cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
                 if warm:
@@ -518,7 +518,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 parts = {"image_loss": torch.zeros(()), **core_losses(model, joint_out, dec_points, points[:, warm:], joints)}
             else:
                 images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
-                x_images, x_joints = augment(images, stalled_fingers(joints, held, cfg, gen), cfg, gen)
+                x_joints, joints = stalled_fingers(joints, held, cfg, gen)
+                x_images, x_joints = augment(images, x_joints, cfg, gen)
                 x_images, x_joints = x_images.to(device), shifted_joints(x_joints, shift_mask, cfg, gen).to(device)
                 images, joints = images[:, warm:].to(device), joints[:, warm:].to(device)
                 image_steps = None

@@ -332,9 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--joint-shift", type=float, help="move each window's input joints by a constant N(0, S) per joint "
                    "([0, 1] scale; targets clean), so that no move is timed by a reading that is off for a while (0: "
                    "none, the default)")
-    p.add_argument("--finger-stall", type=float, help="hold each window's finger input (the last joint) no lower "
-                   "than the lessons' reading on a held cup plus U(0, S) ([0, 1] scale; targets clean): grasps that "
-                   "stall wider, as on a cup off the hand's axis (0: none, the default)")
+    p.add_argument("--finger-stall", type=float, help="let each window's fingers (the last joint) stall at the "
+                   "lessons' reading on a held cup plus U(0, S) ([0, 1] scale), inputs and the targets after a stalled "
+                   "step alike: grasps that stall wider, as on a cup off the hand's axis (0: none, the default)")
     p.add_argument("--shift-joints", metavar="I,J,...", help="the joints --joint-shift moves (default: all)")
     p.add_argument("--point-loss-weight", type=float, help="weight of the attention points' prediction loss (default "
                    "0.1, as EIPL; the joint loss weighs 1)")

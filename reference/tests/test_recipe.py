@@ -175,21 +175,27 @@ def test_the_held_reading_is_the_fingers_level_on_a_held_cup():
     assert held_reading(_lessons_that_hold_cups(3)).item() == pytest.approx(0.1)
 
 
-def test_stalled_fingers_read_no_lower_than_the_held_level_plus_one_draw_per_window():
+def test_stalled_fingers_read_and_are_told_to_stay_at_one_level_per_window_until_they_open():
     joints = _lessons_that_hold_cups(400)
     gen = torch.Generator().manual_seed(0)
-    out = stalled_fingers(joints, torch.tensor(0.1), TrainConfig(finger_stall=0.5), gen)
-    assert torch.equal(out[..., :7], joints[..., :7])  # the arm's joints untouched
-    floors = out[:, 20, 7]  # mid-hold: the stalled reading itself
-    assert torch.equal(out[:, 10:40, 7], floors[:, None].expand(-1, 30))  # one level for the whole hold
+    inputs, targets = stalled_fingers(joints, torch.tensor(0.1), TrainConfig(finger_stall=0.5), gen)
+    assert torch.equal(inputs[..., :7], joints[..., :7]) and torch.equal(targets[..., :7], joints[..., :7])
+    floors = inputs[:, 20, 7]  # mid-hold: the stalled reading itself
     assert floors.min().item() >= 0.1 and floors.max().item() <= 0.6
     assert floors.mean().item() == pytest.approx(0.35, abs=0.02)  # U(0.1, 0.6) over 400 windows
-    # a reading above the window's level is the lesson's own: the open fingers, and the closing until they stall
-    assert torch.equal(out[:, :6, 7], joints[:, :6, 7])
-    assert torch.equal(out[..., 7], torch.maximum(joints[..., 7], floors[:, None]))
+    assert torch.equal(inputs[..., 7], torch.maximum(joints[..., 7], floors[:, None]))
+    # the targets: the lesson's while the fingers are open or closing, down to the last step above the level (the
+    # command that closes them onto the cup); the level while they are stalled, as the next reading would be;
+    # the lesson's again once its opening passes the level
+    stalled = joints[:, :-1, 7] <= floors[:, None]
+    expected = torch.where(stalled, torch.maximum(joints[:, 1:, 7], floors[:, None]), joints[:, 1:, 7])
+    assert torch.equal(targets[:, 1:, 7], expected)
+    assert torch.equal(targets[:, :7, 7], joints[:, :7, 7])  # open, and closing from 0.9 to 0.5
+    assert torch.equal(targets[:, 12:40, 7], floors[:, None].expand(-1, 28))  # the hold
+    assert torch.equal(targets[:, 44:, 7], joints[:, 44:, 7])  # open again
     before = gen.get_state()  # none: nothing moves, nothing drawn, so earlier runs stay bit-identical
-    assert torch.equal(stalled_fingers(joints, torch.tensor(0.1), TrainConfig(), gen), joints)
-    assert torch.equal(gen.get_state(), before)
+    none = stalled_fingers(joints, torch.tensor(0.1), TrainConfig(), gen)
+    assert none[0] is joints and none[1] is joints and torch.equal(gen.get_state(), before)
     with pytest.raises(ValueError, match="finger_stall: -0.1 is negative"):
         TrainConfig(finger_stall=-0.1)
 

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from robot.cli import main
+from reference.augment import stalled_fingers
 from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
 from reference.data import Dataset
 from reference.rollout import rollout
@@ -486,6 +487,27 @@ def test_a_fine_tune_may_narrow_the_st_targets_and_trains_on_the_narrower_ones(t
     with pytest.raises(ValueError, match=r"its model config differs in \['st_bins'\]"):
         train(named_config("hsarnnst", image_size=(24, 24), st_bins=1000), tiny_data, tmp_path / "bins", still,
               progress=False)
+
+
+@pytest.mark.parametrize("frozen", [False, True])
+def test_stalled_fingers_reach_the_loss(tiny_data, tmp_path, monkeypatch, frozen):
+    import reference.train as training
+
+    moved = []  # per call: whether the targets differ from the lesson's joints
+
+    def spy(joints, held, cfg, gen):
+        inputs, targets = stalled_fingers(joints, held, cfg, gen)
+        moved.append(not torch.equal(targets, joints))
+        return inputs, targets
+
+    monkeypatch.setattr(training, "stalled_fingers", spy)
+    cfg = TrainConfig(**{**SHORT.__dict__, "epochs": 2, "finger_stall": 0.5, "freeze_vision_after": int(frozen)})
+    plain = train(_config("sarnn"), tiny_data, tmp_path / "plain", TrainConfig(**{**cfg.__dict__, "finger_stall": 0.0}),
+                  progress=False)
+    calls = len(moved)
+    stalled = train(_config("sarnn"), tiny_data, tmp_path / "stalled", cfg, progress=False)
+    assert calls > 0 and not any(moved[:calls]) and any(moved[calls:])
+    assert stalled.final_losses["joint_loss"] != plain.final_losses["joint_loss"]
 
 
 def test_the_moving_average_is_the_weights_averaged_per_update(tiny_data, tmp_path):

@@ -64,7 +64,8 @@ def to_dataset(demos: list[Demonstration], seeds: list[int], config: CollectConf
     span = np.maximum(high - low, 1e-3)
     bounds = np.stack([low - BOUNDS_MARGIN * span, high + BOUNDS_MARGIN * span]).astype(np.float32)
     meta = {"rate_hz": teacher.rate_hz, "positions": [d.position for d in demos], "seeds": seeds,
-            "joint_names": list(arm_joint_names()), "jitter_m": config.jitter, "image_noise": config.image_noise,
+            "joint_names": list(arm_joint_names()), "jitter_m": config.jitter, "aim_error_m": teacher.aim_error,
+            "image_noise": config.image_noise,
             "servo": servo.to_dict(),  # the arm the demonstrations were recorded on (robot.servo)
             "provenance": f"robot.collect (scripted teacher in MuJoCo), seed {config.seed}"}
     return Dataset(np.stack([d.images for d in demos]), joints, bounds, meta)

@@ -34,6 +34,10 @@ class TeacherConfig:
     squeeze: float = 0.004  # the closed command is this far inside the cup wall
     gripper_seconds: float = 0.5  # pause after the fingers have moved, before the arm does
     settle_seconds: float = 0.3  # pause at a grasp or place pose, so the arm arrives before the gripper moves
+    # each grasp aims off the cup's axis along the fingers (world X) by U(-aim_error, aim_error) m, as a person's
+    # would: the far finger then stalls on the wall wider than the closed command, and the lesson shows the lift and
+    # the release from such a grasp, which a model that replays its lesson meets whenever the cups stand elsewhere
+    aim_error: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -72,10 +76,11 @@ class Teacher:
         self.ik = ArmIK()
         self.speed, self.acceleration = speed_limits(servo), np.array(servo.acceleration_limit)
 
-    def cup_keyframes(self, task: StackingTask, goal: np.ndarray, mouth: np.ndarray) -> list[Keyframe]:
-        """Take the cup whose mouth is at `mouth` and set it down with its mouth at `goal`."""
+    def cup_keyframes(self, task: StackingTask, goal: np.ndarray, mouth: np.ndarray, aim: float = 0.0) -> list[Keyframe]:
+        """Take the cup whose mouth is at `mouth`, the hand `aim` m off its axis along X, and set it down with its
+        mouth at `goal`."""
         cfg, cup = self.config, task.layout.cup
-        grasp = mouth + [0.0, 0.0, cup.height - cfg.grasp_depth]
+        grasp = mouth + [aim, 0.0, cup.height - cfg.grasp_depth]
         closed = cup.radius_at(cup.height - cfg.grasp_depth) - cfg.squeeze
         above = grasp + [0.0, 0.0, 0.06]
         place = goal + [0.0, 0.0, cup.height - cfg.grasp_depth + 0.003]
@@ -110,7 +115,8 @@ class Teacher:
             if level < task.cups:
                 remaining = [i for i in range(task.cups) if i not in placed]
                 cup = max(remaining, key=lambda i: task.cup_pose(i)[0][2])  # the top of the stack
-                frames, steps = self.cup_keyframes(task, goals[level], task.cup_pose(cup)[0]), per_cup
+                aim = (rng or np.random.default_rng()).uniform(-cfg.aim_error, cfg.aim_error) if cfg.aim_error else 0.0
+                frames, steps = self.cup_keyframes(task, goals[level], task.cup_pose(cup)[0], aim), per_cup
                 placed.append(cup)
             else:
                 frames, steps = [], cfg.steps - len(commands)

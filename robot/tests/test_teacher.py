@@ -94,6 +94,27 @@ def test_train_warns_about_demonstrations_of_another_arm(capsys, tmp_path):
     assert "warning" in err and "kd" in err and str(tmp_path) in err
 
 
+def _held_readings_mm(demo) -> np.ndarray:
+    """The fingers' reading (mm) 6 periods after each closing command: on the cup, before the lift."""
+    closing = demo.commands[:, 7] < 0.035
+    closes = np.flatnonzero(np.diff(closing.astype(int)) > 0) + 1
+    return demo.joints[closes + 6, 7] * 1000
+
+
+def test_a_grasp_aimed_off_the_axis_stalls_the_fingers_wider_and_the_lesson_still_stacks(task, demo_c):
+    """TeacherConfig.aim_error: each grasp aims U(-a, a) off the cup's axis along the fingers (one draw per cup from
+    the run's generator), and the fingers, stopped by the far wall, read wider the further off they aim (measured:
+    about 30.3, 31.5 and 32.4 mm at 1.3, 2.8 and 4.0 mm), where the centred lesson's read 30 mm."""
+    task.reset("C", HOME)
+    aimed = Teacher(TeacherConfig(aim_error=0.005)).run(task, "C", rng=np.random.default_rng(7))
+    assert aimed.outcome.success, aimed.outcome.reason
+    aims = np.abs(np.random.default_rng(7).uniform(-0.005, 0.005, size=3)) * 1000
+    held, centred = _held_readings_mm(aimed), _held_readings_mm(demo_c)
+    assert len(held) == 3 and np.all(np.abs(centred - 30.0) < 0.5)
+    assert list(np.argsort(held)) == list(np.argsort(aims))
+    assert held.max() - centred.max() > 1.5  # the 4 mm aim
+
+
 @pytest.mark.parametrize("shift_mm", [-5.0, 5.0])
 def test_replay_grasps_cups_moved_5_mm_along_the_fingers(task, demo_c, shift_mm):
     """The grasp rule's 12 mm axis tolerance holds along the fingers' line too: the nominal lesson's joints, replayed

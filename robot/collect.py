@@ -41,13 +41,14 @@ def collect(config: CollectConfig = CollectConfig(), teacher: TeacherConfig = Te
                 rng = np.random.default_rng([seed, ord(position)])
                 task.reset(position, HOME, config.jitter, rng)
                 demo = guide.run(task, position, config.image_noise, rng)
-                if demo.outcome.success:
+                # a lesson that lifted a nested cup with the held one teaches the wedge, even where it stacked
+                if demo.outcome.success and not task.carried:
                     demos.append(demo)
                     seeds.append(seed)
                     break
             else:
-                raise RuntimeError(f"the teacher failed {config.attempts} times at position {position} "
-                                   f"(last: {demo.outcome.reason})")
+                last = demo.outcome.reason if not demo.outcome.success else f"carried {sorted(task.carried)}"
+                raise RuntimeError(f"the teacher failed {config.attempts} times at position {position} (last: {last})")
     finally:
         task.close()
     return demos, seeds

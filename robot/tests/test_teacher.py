@@ -82,6 +82,23 @@ def test_collected_dataset_passes_validation(tmp_path):
     assert data.meta["servo"] == ServoConfig().to_dict()
 
 
+def test_a_lesson_that_lifted_a_nested_cup_is_taught_again(monkeypatch):
+    """collect keeps a lesson only if it stacked without lifting a nested cup with the held one: the first attempt,
+    made to record such a cup, is replaced by the next attempt's seed."""
+    original, calls = Teacher.run, []
+
+    def wedging_once(self, task, *args, **kwargs):
+        demo = original(self, task, *args, **kwargs)
+        calls.append(demo.outcome.success)
+        if len(calls) == 1:
+            task.carried.add((1, 0))
+        return demo
+
+    monkeypatch.setattr(Teacher, "run", wedging_once)
+    demos, seeds = collect(CollectConfig(positions=("C",), per_position=1, seed=0), TeacherConfig(), progress=False)
+    assert calls == [True, True] and seeds == [1000] and len(demos) == 1
+
+
 def test_train_warns_about_demonstrations_of_another_arm(capsys, tmp_path):
     from robot.cli import _warn_if_recorded_on_another_arm
 

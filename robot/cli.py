@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -28,10 +29,11 @@ def _train(args: argparse.Namespace) -> None:
         print(f"hsarnn train: note: {args.data}: {'; '.join(data.meta['assumed'].values())}", file=sys.stderr)
     _warn_if_recorded_on_another_arm(data.meta, args.data)
     _, _, joint_dim = data.shape
-    if args.st_sigma is not None and not args.model.endswith("st"):
-        raise ValueError(f"--st-sigma: {args.model} has no Softmax Transformation (only sarnnst and hsarnnst do)")
-    widths = {} if args.st_sigma is None else {"st_sigma": args.st_sigma}
-    config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size, **widths)
+    config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
+    if args.st_sigma is not None:
+        if config.joint_head != "softmax":
+            raise ValueError(f"--st-sigma: {args.model} has no Softmax Transformation (only sarnnst and hsarnnst do)")
+        config = dataclasses.replace(config, st_sigma=args.st_sigma)
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,

@@ -38,6 +38,9 @@ class TeacherConfig:
     # would: the far finger then stalls on the wall wider than the closed command, and the lesson shows the lift and
     # the release from such a grasp, which a model that replays its lesson meets whenever the cups stand elsewhere
     aim_error: float = 0.0
+    # plans every grasp and place as if the stack stood at the taught position, wherever it stands: the hand replays
+    # the taught plan, as a model blind to millimetres does, and the lesson shows the stalls that replay meets
+    blind: bool = False
 
 
 @dataclass(frozen=True)
@@ -105,7 +108,9 @@ class Teacher:
         """
         cfg = self.config
         shift = min((task.cup_pose(i)[0] for i in range(task.cups)), key=lambda p: p[2]) - task.layout.start(position)
-        goals = [g + [shift[0], shift[1], 0.0] for g in task.layout.pyramid(position)]
+        seen = np.zeros(3) if cfg.blind else np.r_[shift[:2], 0.0]  # where the teacher believes the stack moved
+        unseen = np.r_[shift[:2], 0.0] - seen
+        goals = [g + seen for g in task.layout.pyramid(position)]
         home_steps = cfg.steps // 20  # 2 s at the teaching rate: the way home is one short move
         per_cup = (cfg.steps - home_steps) // task.cups
         images, joints, commands = [], [], []
@@ -116,7 +121,7 @@ class Teacher:
                 remaining = [i for i in range(task.cups) if i not in placed]
                 cup = max(remaining, key=lambda i: task.cup_pose(i)[0][2])  # the top of the stack
                 aim = (rng or np.random.default_rng()).uniform(-cfg.aim_error, cfg.aim_error) if cfg.aim_error else 0.0
-                frames, steps = self.cup_keyframes(task, goals[level], task.cup_pose(cup)[0], aim), per_cup
+                frames, steps = self.cup_keyframes(task, goals[level], task.cup_pose(cup)[0] - unseen, aim), per_cup
                 placed.append(cup)
             else:
                 frames, steps = [], cfg.steps - len(commands)

@@ -132,6 +132,32 @@ def test_a_grasp_aimed_off_the_axis_stalls_the_fingers_wider_and_the_lesson_stil
     assert held.max() - centred.max() > 1.5  # the 4 mm aim
 
 
+def test_a_blind_teacher_grasps_where_the_taught_position_puts_the_cups_and_its_lesson_shows_the_stall(task, demo_c):
+    """TeacherConfig.blind: with the stack moved 4 mm along the fingers (+X), the blind teacher's hand closes on the
+    first cup where the nominal lesson's did (the taught plan, to well under the move), the seeing teacher's 4 mm
+    away (on the cup's axis), and only the blind lesson's fingers stall wider than the nominal 30 mm (measured: 33.1
+    mm, as a replaying model's at A with the cups 4 to 5 mm off its lesson's; the seeing teacher's 30.0 mm). Both
+    lessons stack (this blind one lifts a nested cup with the held one, which `collect` would refuse)."""
+    from robot.ik import ArmIK
+
+    fk = ArmIK().fk
+
+    def first_grasp(demo) -> np.ndarray:
+        close = np.flatnonzero(demo.commands[:, 7] < 0.035)[0]
+        return fk.forward(demo.joints[[close]], "tcp")[0][0] * 1000
+
+    lessons = {}
+    for blind in (False, True):
+        task.reset("C", HOME, offset=np.array([0.004, 0.0]))
+        lessons[blind] = Teacher(TeacherConfig(blind=blind)).run(task, "C")
+        assert lessons[blind].outcome.success, (blind, lessons[blind].outcome.reason)
+    nominal = first_grasp(demo_c)
+    np.testing.assert_allclose(first_grasp(lessons[True])[:2], nominal[:2], atol=0.5)
+    np.testing.assert_allclose(first_grasp(lessons[False])[:2], nominal[:2] + [4.0, 0.0], atol=0.5)
+    assert _held_readings_mm(lessons[True])[0] > _held_readings_mm(demo_c)[0] + 1.0
+    assert abs(_held_readings_mm(lessons[False])[0] - _held_readings_mm(demo_c)[0]) < 0.5
+
+
 @pytest.mark.parametrize("shift_mm", [-5.0, 5.0])
 def test_replay_grasps_cups_moved_5_mm_along_the_fingers(task, demo_c, shift_mm):
     """The grasp rule's 12 mm axis tolerance holds along the fingers' line too: the nominal lesson's joints, replayed

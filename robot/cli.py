@@ -255,7 +255,9 @@ def _eval(args: argparse.Namespace) -> None:
     from .evaluate import EvalConfig, evaluate
 
     positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
-    config = EvalConfig(speed=args.speed, positions=positions, trials=args.trials, steps=args.steps, seed=args.seed)
+    joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
+    config = EvalConfig(speed=args.speed, positions=positions, trials=args.trials, steps=args.steps, seed=args.seed,
+                        feedback=args.feedback, feedback_joints=joints)
     result = evaluate(args.model, args.backend, args.out, config)
     print((args.out / "table.md").read_text(), end="")
     print(f"step latency ({args.backend}): p50 {result['latency_ms']['p50']:.3f} ms, p99 {result['latency_ms']['p99']:.3f} ms; "
@@ -439,6 +441,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=10)
     p.add_argument("--steps", type=int, default=400, help="model steps per trial")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--feedback", type=float, default=0.0, help="share of the model's previous command in its joint "
+                   "input, the rest measured (0: measured only, the default; EIPL's test.py --input_param is 1 minus it)")
+    p.add_argument("--feedback-joints", metavar="I,J,...", help="blend only these joint indices (default: all)")
     p.add_argument("--out", required=True, type=Path, help="directory: <model>.json, table.md, trajectories/, <model>_C.gif")
     p.set_defaults(func=_eval)
 

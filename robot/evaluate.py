@@ -38,6 +38,13 @@ class EvalConfig:
     image_noise: float = 0.01
     settle_seconds: float = 1.0
     seed: int = 0
+    # share of the policy's previous command in its joint input, at these joints (None: every joint); see Feedback
+    feedback: float = 0.0
+    feedback_joints: tuple[int, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.feedback <= 1.0:
+            raise ValueError(f"EvalConfig.feedback: {self.feedback} is not in [0, 1]")
 
 
 class TorchPolicy:
@@ -88,10 +95,40 @@ class RustPolicy:
         return out["joints"].astype(np.float64), out["enc_points"]
 
 
-def policy(path: str | Path, backend: str):
+class Feedback:
+    """A policy whose joint input blends the measured joints with its own previous command,
+    x_t = (1 - share) * measured_t + share * command_(t-1) at the joints named (every joint if None), the measured
+    joints alone at a trial's first step. This is the mixture scheduled sampling trains on (`hsarnn train --feedback`)
+    and EIPL's sequential generation (`test.py --input_param P`, P = 1 - share, there on the image too). A model
+    that keys its timing to a reading which depends on where the cups stand (the fingers' stall on a cup met off its
+    axis) then sees that reading only in part. The trajectories keep the measured joints."""
+
+    def __init__(self, agent, share: float, joints: tuple[int, ...] | None = None):
+        self.agent, self.share, self.joints = agent, share, list(joints) if joints is not None else slice(None)
+        self.name = agent.name
+        self.previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.agent.reset()
+        self.previous = None
+
+    def act(self, image: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.previous is not None:
+            joints = joints.copy()
+            joints[self.joints] = (1.0 - self.share) * joints[self.joints] + self.share * self.previous[self.joints]
+        command, attention = self.agent.act(image, joints)
+        self.previous = np.array(command, dtype=np.float64)
+        return command, attention
+
+    def close(self):
+        return self.agent.close()
+
+
+def policy(path: str | Path, backend: str, feedback: float = 0.0, feedback_joints: tuple[int, ...] | None = None):
     if backend not in BACKENDS:
         raise ValueError(f"backend: {backend!r} is none of {BACKENDS}")
-    return {"rust": RustPolicy, "torch": TorchPolicy, "rt": RtPolicy}[backend](path)
+    agent = {"rust": RustPolicy, "torch": TorchPolicy, "rt": RtPolicy}[backend](path)
+    return Feedback(agent, feedback, feedback_joints) if feedback else agent
 
 
 @dataclass
@@ -140,10 +177,11 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    agent = policy(model_path, backend)
+    agent = policy(model_path, backend, config.feedback, config.feedback_joints)
     task = StackingTask()
     results = {"model": agent.name, "artifact": str(model_path), "backend": backend, "speed": config.speed,
                "trials": config.trials, "steps": config.steps, "model_rate_hz": config.rate_hz * config.speed,
+               "feedback": config.feedback, "feedback_joints": config.feedback_joints,
                "servo": task.servo_config.to_dict(), "positions": {}}
     latencies = []
     jobs = [(p, k) for p in config.positions for k in range(config.trials)]
@@ -170,7 +208,7 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     finally:
         bar.close()
         task.close()
-        if isinstance(agent, RtPolicy):  # its counts and timing: held steps, clamps, deadline misses
+        if isinstance(getattr(agent, "agent", agent), RtPolicy):  # its counts and timing: held steps, clamps, deadline misses
             results["control_process"] = agent.close()
     all_latency = np.concatenate(latencies) * 1e3
     results["average_success_rate"] = float(np.mean([p["success_rate"] for p in results["positions"].values()]))

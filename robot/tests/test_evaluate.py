@@ -95,3 +95,55 @@ def test_both_in_process_backends_refuse_non_finite_readings_alike(artifacts, ba
     joints[5] = np.nan
     with pytest.raises(ValueError, match="joints: value 5 is not finite"):
         agent.act(frame, joints)
+
+
+class _Recorder:
+    """A policy that records its joint inputs and commands them plus one."""
+    name = "recorder"
+
+    def __init__(self):
+        self.inputs = []
+
+    def reset(self):
+        pass
+
+    def act(self, image, joints):
+        self.inputs.append(joints.copy())
+        return joints + 1.0, np.zeros(10)
+
+
+@pytest.mark.parametrize("share, joints", [(0.5, (7,)), (0.25, None), (1.0, (0, 7))])
+def test_feedback_blends_the_previous_command_into_the_named_joints(share, joints):
+    from robot.evaluate import Feedback
+
+    agent = Feedback(_Recorder(), share, joints)
+    frame = np.zeros((64, 64, 3), np.uint8)
+    measured = [np.arange(8, dtype=np.float64) * k for k in (1.0, 2.0, 3.0)]
+    commands = [agent.act(frame, m)[0] for m in measured]
+    named = list(joints) if joints is not None else list(range(8))
+    seen = agent.agent.inputs
+    np.testing.assert_array_equal(seen[0], measured[0])  # nothing to blend at a trial's first step
+    for t in (1, 2):
+        expected = measured[t].copy()
+        expected[named] = (1 - share) * measured[t][named] + share * commands[t - 1][named]
+        np.testing.assert_allclose(seen[t], expected, rtol=0, atol=1e-12)
+    assert np.all(measured[1] == np.arange(8) * 2.0), "the caller's measured joints are not changed"
+    agent.reset()
+    agent.act(frame, measured[2])
+    np.testing.assert_array_equal(seen[-1], measured[2])  # a new trial starts from the measured joints
+
+
+def test_evaluate_records_its_feedback_and_refuses_a_share_outside_0_1(artifacts, tmp_path):
+    with pytest.raises(ValueError, match="EvalConfig.feedback: 1.5"):
+        EvalConfig(feedback=1.5)
+    config = EvalConfig(positions=("C",), trials=2, steps=12, feedback=0.5, feedback_joints=(7,))
+    result = evaluate(artifacts["sarnn"], "rust", tmp_path, config, progress=False)
+    assert (result["feedback"], result["feedback_joints"]) == (0.5, (7,))
+    trials = read_trials(tmp_path / "trajectories" / "sarnn" / "C.npz")
+    plain = evaluate(artifacts["sarnn"], "rust", tmp_path / "plain", EvalConfig(positions=("C",), trials=2, steps=12),
+                     progress=False)
+    again = read_trials(tmp_path / "plain" / "trajectories" / "sarnn" / "C.npz")
+    assert plain["feedback"] == 0.0
+    # the first step is the same; after it, the blended gripper input changes what the model commands
+    np.testing.assert_array_equal(trials.commanded[0, 0], again.commanded[0, 0])
+    assert not np.allclose(trials.commanded[0, 1:], again.commanded[0, 1:])

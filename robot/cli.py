@@ -51,7 +51,8 @@ def _train(args: argparse.Namespace) -> None:
         taught = ",".join(dict.fromkeys(str(p) for p in data.meta.get("positions", []))) or "A,C,E"
         speeds = tuple(float(k) for k in args.eval_speeds.split(","))
         check = ClosedLoopCheck(args.eval_every,
-                                lambda artifact: _closed_loop(artifact, taught, speeds, args.eval_trials, args.eval_seed))
+                                lambda artifact: _closed_loop(artifact, taught, speeds, args.eval_trials, args.eval_seed,
+                                                              args.eval_feedback, cfg.feedback_joints))
     if int(os.environ.get("RANK", "0")) == 0:
         from reference.record import log_session
 
@@ -71,8 +72,10 @@ def _ship(args: argparse.Namespace) -> None:
         print(f"wrote {path}")
 
 
-def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], trials: int, seed: int = 0) -> dict[str, float]:
-    """`hsarnn eval --seed SEED` of the artifact at each speed on `positions`, each in a process of its own: the simulator's
+def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], trials: int, seed: int = 0,
+                 feedback: float = 0.0, feedback_joints: tuple[int, ...] | None = None) -> dict[str, float]:
+    """`hsarnn eval --seed SEED [--feedback F --feedback-joints J]` of the artifact at each speed on `positions`, each
+    in a process of its own: the simulator's
     renderer stays out of the training process (there, a MuJoCo renderer created before torch.optim.Adam makes
     Adam segfault) and the reference package stays free of the simulator."""
     import subprocess
@@ -84,6 +87,10 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
             out = Path(tmp) / f"{speed:g}x"
             command = [sys.executable, "-m", "robot.cli", "eval", "--model", str(artifact), "--speed", f"{speed:g}",
                        "--positions", positions, "--trials", str(trials), "--seed", str(seed), "--out", str(out)]
+            if feedback:
+                command += ["--feedback", repr(feedback)]
+                if feedback_joints is not None:
+                    command += ["--feedback-joints", ",".join(str(j) for j in feedback_joints)]
             done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
             if done.returncode != 0:
                 raise RuntimeError(f"closed-loop check at {speed:g}x failed: {done.stderr.strip()[-2000:]}")
@@ -363,6 +370,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-trials", type=int, default=2, help="seeded trials per position and speed in the check")
     p.add_argument("--eval-seed", type=int, default=0, help="the check's trial seed (`hsarnn eval --seed`): another "
                    "than the final evaluation's (0) keeps the choice of best weights off the trials that report them")
+    p.add_argument("--eval-feedback", type=float, default=0.0, help="the checks blend this share of the model's "
+                   "previous command into its joint input (`hsarnn eval --feedback`), at the --feedback-joints; "
+                   "0: measured joints (the default)")
     p.set_defaults(func=_train)
 
     p = sub.add_parser("ship", help="a run's best (or latest, or last checkpoint's) weights as OUT.safetensors, "

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from robot.cli import main
 from reference.data import save_dataset, synthetic_dataset
 from reference.train import load_checkpoint
@@ -25,7 +27,10 @@ def test_train_with_closed_loop_check_logs_success_and_keeps_best(tmp_path):
     assert load_checkpoint(tmp_path / "run")["best"]["epoch"] == 1
 
 
-def test_closed_loop_check_runs_its_trials_at_the_seed_it_is_given(tmp_path, monkeypatch):
+@pytest.mark.parametrize("feedback, joints, flags", [(0.0, None, []), (0.5, (7,), ["--feedback", "0.5", "--feedback-joints", "7"]),
+                                                     (0.25, None, ["--feedback", "0.25"])])
+def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(tmp_path, monkeypatch, feedback, joints,
+                                                                                flags):
     import subprocess
 
     from robot.cli import _closed_loop
@@ -41,9 +46,10 @@ def test_closed_loop_check_runs_its_trials_at_the_seed_it_is_given(tmp_path, mon
         return subprocess.CompletedProcess(command, 0, "", "")
 
     monkeypatch.setattr(subprocess, "run", fake_eval)
-    metrics = _closed_loop(tmp_path / "m.safetensors", "A", (1.0,), 2, seed=7)
+    metrics = _closed_loop(tmp_path / "m.safetensors", "A", (1.0,), 2, seed=7, feedback=feedback, feedback_joints=joints)
     (command,) = commands
     assert command[command.index("--seed") + 1] == "7" and command[command.index("--trials") + 1] == "2"
+    assert command[command.index("--out") + 2:] == flags  # measured joints unless a share is given
     assert metrics["success"] == 0.5 and metrics["cups_grasped"] == 2.0
 
 

@@ -207,7 +207,8 @@ class TrainConfig:
     # position encoder stays float32 because a temperature of 1e-4 would
     # amplify bf16 rounding of its logits 1e4-fold, and the recurrent core and
     # the heads stay float32 because the joints they output need more than
-    # bf16's three digits.
+    # bf16's three digits. A CPU without native bfloat16 computes a bf16 run in
+    # float32 (reference.train.bf16_autocast).
     precision: Literal["fp32", "bf16"] = "fp32"
     channels_last: bool = False
     # Subnormals from the heatmaps and the 1e-4 softmax make x86 arithmetic slow; flush them.

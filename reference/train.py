@@ -329,6 +329,18 @@ class TrainResult:
     final_losses: dict[str, float]
 
 
+def native_cpu_bf16() -> bool:
+    """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX)."""
+    return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+
+
+def bf16_autocast(cfg: TrainConfig, device: str) -> bool:
+    """Whether training runs under bf16 autocast: as configured, except on a CPU without native bfloat16, where
+    PyTorch emulates it, slower than float32 (measured on a 2-core AVX2 EPYC: the quick preset's HSARNNST epoch
+    95 s in bf16, 33 s in fp32)."""
+    return cfg.precision == "bf16" and (torch.device(device).type != "cpu" or native_cpu_bf16())
+
+
 @contextlib.contextmanager
 def flush_denormals(enabled: bool):
     """Flushes subnormal floats to zero while training.
@@ -439,6 +451,10 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
 
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model.to(device=device, memory_format=memory_format)
+    use_bf16 = bf16_autocast(cfg, device)
+    if cfg.precision == "bf16" and not use_bf16:
+        warnings.warn("TrainConfig.precision bf16: this CPU has no native bfloat16 (AVX512-BF16 or AMX), on which "
+                      "autocast is slower than float32; this run computes in float32", stacklevel=2)
     averaged = []  # (average, live weight) pairs, on the weights' device, so an update copies nothing across
     if cfg.ema:
         live = model.state_dict()  # views of the parameters and buffers, which the optimiser updates in place
@@ -526,7 +542,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 if cfg.image_loss_share < 1.0:  # the steps whose next image enters the loss, drawn afresh per batch
                     count = max(1, round(cfg.image_loss_share * (length - 1)))
                     image_steps = torch.randperm(length - 1, generator=gen)[:count].sort().values.to(device)
-                with torch.autocast(device_type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+                with torch.autocast(device_type, dtype=torch.bfloat16, enabled=use_bf16):
                     state = None
                     if warm:
                         with torch.no_grad():
@@ -586,7 +602,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
 def _validation_losses(model: DPLModel, validation: Dataset, cfg: TrainConfig, ramp: float, device: str) -> dict[str, float]:
     """Teacher-forced losses on held-out sequences, clean inputs, the training loss's weights."""
     images, joints = validation.image_tensor().to(device), validation.joint_tensor().to(device)
-    with torch.no_grad(), torch.autocast(torch.device(device).type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+    with torch.no_grad(), torch.autocast(torch.device(device).type, dtype=torch.bfloat16, enabled=bf16_autocast(cfg, device)):
         out = model(images, joints)
     with torch.no_grad():
         parts = sequence_losses(model, out, images, joints)

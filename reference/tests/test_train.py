@@ -2,6 +2,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import warnings
 
 import pytest
 import torch
@@ -538,3 +539,28 @@ def test_the_moving_average_is_the_weights_averaged_per_update(tiny_data, tmp_pa
     assert not torch.equal(ckpt["ema"]["joint_head.0.weight"], ckpt["model"]["joint_head.0.weight"])
     exported = export_checkpoint(ckpt, tmp_path / "model.safetensors")
     _assert_same_weights(_weights(exported), ckpt["ema"])
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_bf16_autocast_runs_only_where_the_cpu_has_native_bfloat16(native, tiny_data, tmp_path, monkeypatch):
+    """On a CPU without native bfloat16 PyTorch emulates it, slower than float32: a bf16 run then computes in
+    float32, and says so."""
+    import reference.train as training
+
+    monkeypatch.setattr(training, "native_cpu_bf16", lambda: native)
+    enabled = []
+    autocast = torch.autocast
+
+    def spy(*args, **kwargs):
+        if kwargs.get("dtype") is torch.bfloat16:  # training's autocast, not the model's float32 islands
+            enabled.append(kwargs.get("enabled", True))
+        return autocast(*args, **kwargs)
+
+    monkeypatch.setattr(torch, "autocast", spy)
+    cfg = TrainConfig(epochs=1, precision="bf16", checkpoint_every=1)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        train(_config("hsarnnst"), tiny_data, tmp_path / "run", cfg, progress=False)
+    fell_back = [w for w in caught if "no native bfloat16" in str(w.message)]
+    assert enabled and set(enabled) == {native}
+    assert len(fell_back) == (0 if native else 1)

@@ -120,15 +120,11 @@ class Feedback:
         self.previous = np.array(command, dtype=np.float64)
         return command, attention
 
-    def close(self):
-        return self.agent.close()
 
-
-def policy(path: str | Path, backend: str, feedback: float = 0.0, feedback_joints: tuple[int, ...] | None = None):
+def policy(path: str | Path, backend: str):
     if backend not in BACKENDS:
         raise ValueError(f"backend: {backend!r} is none of {BACKENDS}")
-    agent = {"rust": RustPolicy, "torch": TorchPolicy, "rt": RtPolicy}[backend](path)
-    return Feedback(agent, feedback, feedback_joints) if feedback else agent
+    return {"rust": RustPolicy, "torch": TorchPolicy, "rt": RtPolicy}[backend](path)
 
 
 @dataclass
@@ -177,7 +173,8 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    agent = policy(model_path, backend, config.feedback, config.feedback_joints)
+    backend_agent = policy(model_path, backend)
+    agent = Feedback(backend_agent, config.feedback, config.feedback_joints) if config.feedback else backend_agent
     task = StackingTask()
     results = {"model": agent.name, "artifact": str(model_path), "backend": backend, "speed": config.speed,
                "trials": config.trials, "steps": config.steps, "model_rate_hz": config.rate_hz * config.speed,
@@ -208,8 +205,8 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     finally:
         bar.close()
         task.close()
-        if isinstance(getattr(agent, "agent", agent), RtPolicy):  # its counts and timing: held steps, clamps, deadline misses
-            results["control_process"] = agent.close()
+        if isinstance(backend_agent, RtPolicy):  # its counts and timing: held steps, clamps, deadline misses
+            results["control_process"] = backend_agent.close()
     all_latency = np.concatenate(latencies) * 1e3
     results["average_success_rate"] = float(np.mean([p["success_rate"] for p in results["positions"].values()]))
     results["latency_ms"] = {"p50": float(np.percentile(all_latency, 50)), "p99": float(np.percentile(all_latency, 99))}

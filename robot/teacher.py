@@ -108,8 +108,9 @@ class Teacher:
         """
         cfg = self.config
         shift = min((task.cup_pose(i)[0] for i in range(task.cups)), key=lambda p: p[2]) - task.layout.start(position)
-        seen = np.zeros(3) if cfg.blind else np.r_[shift[:2], 0.0]  # where the teacher believes the stack moved
-        unseen = np.r_[shift[:2], 0.0] - seen
+        moved = np.r_[shift[:2], 0.0]
+        seen = np.zeros(3) if cfg.blind else moved  # where the teacher believes the stack moved
+        unseen = moved - seen
         goals = [g + seen for g in task.layout.pyramid(position)]
         home_steps = cfg.steps // 20  # 2 s at the teaching rate: the way home is one short move
         per_cup = (cfg.steps - home_steps) // task.cups

@@ -44,13 +44,15 @@ test: setup
 # (scheduled sampling, models/hsarnnst.json train_config.feedback; README, "The ladder", twelfth sitting)
 HSARNNST_FEEDBACK := 0.5
 
-# Demonstrations in the simulator -> train (quick preset) -> export the artifact -> replay over the
-# recordings -> the same artifact in the Rust engine without Python -> latency against the peers ->
+# Demonstrations in the simulator -> train (quick preset, on the shipped HSARNN's vision, frozen, as the shipped
+# HSARNNST was: only the core trains, which fits 15 minutes on a 2-core CPU without native bfloat16) -> export
+# the artifact -> replay over the recordings -> the same artifact in the Rust engine without Python -> latency
+# against the peers ->
 # the shipped HSARNNST (models/) in closed loop in the simulator at 3x speed at all five positions ->
 # its hand-trajectory spread.
 demo: setup
 	@test -f $(DEMO)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(DEMO)/data
-	$(VENV)/bin/hsarnn train --model hsarnnst --data $(DEMO)/data --out $(DEMO)/run --preset quick --resume
+	$(VENV)/bin/hsarnn train --model hsarnnst --data $(DEMO)/data --out $(DEMO)/run --preset quick --vision-from models/hsarnn.safetensors --resume
 	$(VENV)/bin/hsarnn export $(DEMO)/run/checkpoint --out $(DEMO)/hsarnnst.safetensors
 	$(VENV)/bin/hsarnn replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --out $(DEMO)/replay
 	$(RT) replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --mode control > $(DEMO)/rt_replay.txt

@@ -89,7 +89,7 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
                        "--positions", positions, "--trials", str(trials), "--seed", str(seed), "--out", str(out)]
             if feedback:
                 command += ["--feedback", repr(feedback)]
-                if feedback_joints is not None:
+                if feedback_joints:  # TrainConfig's () and None both mean every joint, eval's default
                     command += ["--feedback-joints", ",".join(str(j) for j in feedback_joints)]
             done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
             if done.returncode != 0:

@@ -28,7 +28,8 @@ def test_train_with_closed_loop_check_logs_success_and_keeps_best(tmp_path):
 
 
 @pytest.mark.parametrize("feedback, joints, flags", [(0.0, None, []), (0.5, (7,), ["--feedback", "0.5", "--feedback-joints", "7"]),
-                                                     (0.25, None, ["--feedback", "0.25"])])
+                                                     (0.25, None, ["--feedback", "0.25"]),
+                                                     (0.5, (), ["--feedback", "0.5"])])  # TrainConfig's every joint
 def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(tmp_path, monkeypatch, feedback, joints,
                                                                                 flags):
     import subprocess

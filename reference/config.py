@@ -175,6 +175,14 @@ class TrainConfig:
     # them stall wider (the far finger meets the wall at radius + offset, about 1 mm of reading per mm), and a
     # model that replays its lesson meets cups standing up to 6 mm from the lesson's (0: none, as EIPL).
     finger_stall: float = 0.0
+    # The share of windows (or sequences) in which the arm stands still for a while: the frame at one random trained
+    # step repeats U(1, hold_steps) more times (image, joints and, the next step's target being that frame again,
+    # a command to stay), and the lesson goes on after it. The scripted teacher's phases keep their timing to a
+    # step, so a model can tell which cup comes next by the clock alone; it then places a cup it took late (its own
+    # fingers hesitating) where the next one goes. A pause in its lessons ties the phase to what was done, not to
+    # the time (0: none, as EIPL).
+    hold: float = 0.0
+    hold_steps: int = 20
     # While frozen, the share of windows that are a mix of two lessons: lambda * this lesson + (1 - lambda) * another,
     # lambda uniform in [0, 1], for the cached points and the joints alike (inputs and targets), so that the core
     # is shown what lies between its lessons; the other lesson is one of its nearest in joint space
@@ -237,6 +245,9 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
         if self.joint_shift < 0:
             raise ValueError(f"TrainConfig.joint_shift: {self.joint_shift} is negative")
+        if not 0.0 <= self.hold <= 1.0 or self.hold_steps < 1:
+            raise ValueError(f"TrainConfig.hold: {self.hold} is not a share in [0, 1], or hold_steps "
+                             f"{self.hold_steps} is not positive")
         if self.finger_stall < 0:
             raise ValueError(f"TrainConfig.finger_stall: {self.finger_stall} is negative")
         if not 0.0 <= self.ema < 1.0:

@@ -81,6 +81,18 @@ def window_starts(steps: int, length: int, gen: torch.Generator) -> list[int]:
     return sorted({0, *(min(start, steps - length) for start in range(offset, steps, length))})
 
 
+def window_frames(start: int, warm: int, length: int, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """The frame indices of a window: `warm` burn-in steps before `start`, then `length` trained steps; with
+    probability cfg.hold one frame among the trained steps (not the last) repeats U(1, cfg.hold_steps) more times,
+    the arm standing still, and the window is cut back to its length. No draw is made without cfg.hold."""
+    frames = torch.arange(start - warm, start + length)
+    if cfg.hold and float(torch.rand((), generator=gen)) < cfg.hold:
+        at = int(torch.randint(warm, warm + length - 1, (), generator=gen))
+        pause = int(torch.randint(1, cfg.hold_steps + 1, (), generator=gen))
+        frames = torch.cat([frames[:at + 1], frames[at].repeat(pause), frames[at + 1:]])[:warm + length]
+    return frames
+
+
 def sequence_losses(model: DPLModel, out: SequenceOutput, images: torch.Tensor, joints: torch.Tensor) -> dict[str, torch.Tensor]:
     """Output t predicts time t + 1: compare outputs [:-1] with clean targets [1:] (the image only at the output's
     `image_steps`, which never include the last step)."""
@@ -514,7 +526,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         for batch in batches:
             warm = min(min(start for _, start in batch), cfg.burn_in)
             sequences = torch.tensor([i for i, _ in batch])
-            span = torch.stack([torch.arange(start - warm, start + length) for _, start in batch])
+            span = torch.stack([window_frames(start, warm, length, cfg, gen) for _, start in batch])
             if frozen:
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]

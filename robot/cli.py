@@ -41,6 +41,7 @@ def _train(args: argparse.Namespace) -> None:
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
                  point_loss_weight=args.point_loss_weight, joint_shift=args.joint_shift, finger_stall=args.finger_stall,
+                 hold=args.hold, hold_steps=args.hold_steps,
                  joint_shift_joints=None if args.shift_joints is None else _named_joints(args.shift_joints, "--shift-joints"),
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
@@ -346,6 +347,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--finger-stall", type=float, help="let each window's fingers (the last joint) stall at the "
                    "lessons' reading on a held cup plus U(0, S) ([0, 1] scale), inputs and the targets after a stalled "
                    "step alike: grasps that stall wider, as on a cup off the hand's axis (0: none, the default)")
+    p.add_argument("--hold", type=float, help="the share of windows in which the arm stands still: one frame repeats "
+                   "U(1, --hold-steps) more times, its target a command to stay, so that the model keys which cup comes "
+                   "next to what it did, not to the clock (0: none, the default)")
+    p.add_argument("--hold-steps", type=int, help="the longest pause of --hold, in steps (default 20)")
     p.add_argument("--shift-joints", metavar="I,J,...", help="the joints --joint-shift moves (default: all)")
     p.add_argument("--point-loss-weight", type=float, help="weight of the attention points' prediction loss (default "
                    "0.1, as EIPL; the joint loss weighs 1)")

@@ -224,6 +224,41 @@ def test_window_starts_tile_the_sequence_from_step_zero(steps, length):
         assert len(starts) <= steps // min(length, steps) + 2
 
 
+def test_window_frames_without_a_hold_are_the_window_and_draw_nothing():
+    from reference.train import window_frames
+
+    gen = torch.Generator().manual_seed(3)
+    state = gen.get_state()
+    assert window_frames(30, 10, 50, TrainConfig(), gen).tolist() == list(range(20, 80))
+    assert torch.equal(gen.get_state(), state)  # runs without --hold draw as before it existed
+
+
+@pytest.mark.parametrize("warm,length,hold_steps", [(10, 50, 20), (0, 12, 30), (3, 2, 1)])
+def test_window_frames_hold_one_trained_frame_and_go_on(warm, length, hold_steps):
+    from reference.train import window_frames
+
+    cfg = TrainConfig(hold=1.0, hold_steps=hold_steps)
+    pauses = set()
+    for seed in range(40):
+        frames = window_frames(100, warm, length, cfg, torch.Generator().manual_seed(seed)).tolist()
+        assert len(frames) == warm + length and frames[0] == 100 - warm
+        steps = [b - a for a, b in zip(frames, frames[1:])]
+        assert set(steps) <= {0, 1}, frames  # forwards one frame at a time, or standing still
+        stays = [k for k, d in enumerate(steps) if d == 0]
+        assert stays and stays == list(range(stays[0], stays[0] + len(stays))), frames  # one pause
+        assert warm <= stays[0] < warm + length - 1  # it starts on a trained step that is not the last
+        pauses.add(len(stays))
+        assert len(stays) <= hold_steps
+    assert max(pauses) > 1 or hold_steps == 1 or length == 2
+
+
+def test_hold_is_a_share_and_its_pause_a_positive_count():
+    with pytest.raises(ValueError, match="TrainConfig.hold"):
+        TrainConfig(hold=1.5)
+    with pytest.raises(ValueError, match="hold_steps"):
+        TrainConfig(hold=0.5, hold_steps=0)
+
+
 @pytest.mark.parametrize("name", ["sarnn", "hsarnnst"])
 def test_warm_state_is_the_teacher_forced_state(name, tiny_data):
     from reference.model import DPLModel

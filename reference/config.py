@@ -176,11 +176,12 @@ class TrainConfig:
     # model that replays its lesson meets cups standing up to 6 mm from the lesson's (0: none, as EIPL).
     finger_stall: float = 0.0
     # The share of windows (or sequences) in which the arm stands still for a while: the frame at one random trained
-    # step repeats U(1, hold_steps) more times (image, joints and, the next step's target being that frame again,
-    # a command to stay), and the lesson goes on after it. The scripted teacher's phases keep their timing to a
-    # step, so a model can tell which cup comes next by the clock alone; it then places a cup it took late (its own
-    # fingers hesitating) where the next one goes. A pause in its lessons ties the phase to what was done, not to
-    # the time (0: none, as EIPL).
+    # step repeats U(1, hold_steps) more times, and the lesson goes on after it. The scripted teacher's phases keep
+    # their timing to a step, so a model can tell which cup comes next by the clock alone; it then places a cup it
+    # took late (its own fingers hesitating) where the next one goes. A pause ties the phase to what was done, not
+    # to the time. The pause's commands are not taught (the joint loss skips them): taught to stay, the first
+    # version's HSARNNST stood still for good after its first cup (README, "The ladder", thirteenth sitting).
+    # What it sees and its points are, since the scene stands still too (0: none, as EIPL).
     hold: float = 0.0
     hold_steps: int = 20
     # While frozen, the share of windows that are a mix of two lessons: lambda * this lesson + (1 - lambda) * another,

@@ -84,7 +84,8 @@ def window_starts(steps: int, length: int, gen: torch.Generator) -> list[int]:
 def window_frames(start: int, warm: int, length: int, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
     """The frame indices of a window: `warm` burn-in steps before `start`, then `length` trained steps; with
     probability cfg.hold one frame among the trained steps (not the last) repeats U(1, cfg.hold_steps) more times,
-    the arm standing still, and the window is cut back to its length. No draw is made without cfg.hold."""
+    the arm standing still, and the window is cut back to its length (the joint loss skips the repeats: core_losses).
+    No draw is made without cfg.hold."""
     frames = torch.arange(start - warm, start + length)
     if cfg.hold and float(torch.rand((), generator=gen)) < cfg.hold:
         at = int(torch.randint(warm, warm + length - 1, (), generator=gen))
@@ -93,23 +94,35 @@ def window_frames(start: int, warm: int, length: int, cfg: TrainConfig, gen: tor
     return frames
 
 
-def sequence_losses(model: DPLModel, out: SequenceOutput, images: torch.Tensor, joints: torch.Tensor) -> dict[str, torch.Tensor]:
+def taught_commands(frames: torch.Tensor, warm: int) -> torch.Tensor:
+    """(B, length - 1) of windows' (B, warm + length) frame indices: the trained output steps whose next frame is a
+    new one. A pause's commands are not taught: the arm stands still there for a reason outside the lesson."""
+    return frames[:, warm + 1:] != frames[:, warm:-1]
+
+
+def sequence_losses(model: DPLModel, out: SequenceOutput, images: torch.Tensor, joints: torch.Tensor,
+                    commanded: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Output t predicts time t + 1: compare outputs [:-1] with clean targets [1:] (the image only at the output's
-    `image_steps`, which never include the last step)."""
+    `image_steps`, which never include the last step; the joints only at `commanded`, as in core_losses)."""
     if out.image_steps is None:
         image = F.mse_loss(out.images[:, :-1].float(), images[:, 1:])
     else:
         image = F.mse_loss(out.images.float(), images[:, out.image_steps + 1])
-    return {"image_loss": image, **core_losses(model, out.joint_out, out.dec_points, out.enc_points, joints)}
+    return {"image_loss": image, **core_losses(model, out.joint_out, out.dec_points, out.enc_points, joints, commanded)}
 
 
 def core_losses(model: DPLModel, joint_out: torch.Tensor, dec_points: torch.Tensor, enc_points: torch.Tensor,
-                joints: torch.Tensor) -> dict[str, torch.Tensor]:
-    """The joint loss (MSE, or the ST KL) and the point loss of the core's outputs t against targets t + 1."""
+                joints: torch.Tensor, commanded: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """The joint loss (MSE, or the ST KL) and the point loss of the core's outputs t against targets t + 1; the
+    joint loss only at the output steps where `commanded` (B, T - 1) is true (None: all), the steps of a window's
+    pause (TrainConfig.hold) left out."""
+    out, target = joint_out[:, :-1], joints[:, 1:]
+    if commanded is not None:
+        out, target = out[commanded], target[commanded]
     if model.softmax_transform is not None:
-        joint = model.softmax_transform.loss(joint_out[:, :-1], joints[:, 1:])
+        joint = model.softmax_transform.loss(out, target)
     else:
-        joint = F.mse_loss(joint_out[:, :-1].float(), joints[:, 1:])
+        joint = F.mse_loss(out.float(), target)
     point = F.mse_loss(dec_points[:, :-1].float(), enc_points[:, 1:].float())
     return {"joint_loss": joint, "point_loss": point}
 
@@ -527,6 +540,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             warm = min(min(start for _, start in batch), cfg.burn_in)
             sequences = torch.tensor([i for i, _ in batch])
             span = torch.stack([window_frames(start, warm, length, cfg, gen) for _, start in batch])
+            commanded = taught_commands(span, warm).to(device) if cfg.hold else None
             if frozen:
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
@@ -543,7 +557,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                     with torch.no_grad():
                         state = model.run_core(points[:, :warm], x_joints[:, :warm], heads=False)[2]
                 joint_out, dec_points, _ = model.run_core(points[:, warm:], x_joints[:, warm:], state, feedback)
-                parts = {"image_loss": torch.zeros(()), **core_losses(model, joint_out, dec_points, points[:, warm:], joints)}
+                parts = {"image_loss": torch.zeros(()),
+                         **core_losses(model, joint_out, dec_points, points[:, warm:], joints, commanded)}
             else:
                 images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
@@ -561,7 +576,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                             state = model.warm_state(x_images[:, :warm], x_joints[:, :warm])
                     out = train_model(x_images[:, warm:], x_joints[:, warm:], state=state, image_steps=image_steps,
                                       feedback=feedback)
-                parts = sequence_losses(model, out, images, joints)
+                parts = sequence_losses(model, out, images, joints, commanded)
             frames += len(batch) * length
             loss = weighted_loss(parts, cfg, ramp)
             optimizer.zero_grad(set_to_none=True)

@@ -252,6 +252,28 @@ def test_window_frames_hold_one_trained_frame_and_go_on(warm, length, hold_steps
     assert max(pauses) > 1 or hold_steps == 1 or length == 2
 
 
+def test_a_pause_teaches_no_command_and_the_rest_are_taught_as_before():
+    from reference.model import DPLModel
+    from reference.train import core_losses, taught_commands, window_frames
+
+    frames = window_frames(40, 10, 12, TrainConfig(hold=1.0, hold_steps=5), torch.Generator().manual_seed(1))[None]
+    commanded = taught_commands(frames, 10)
+    pause = len(frames[0]) - len(set(frames[0].tolist()))
+    assert commanded.shape == (1, 11) and int((~commanded).sum()) == pause > 0
+    torch.manual_seed(0)
+    model = DPLModel(_config("sarnn"))
+    joint_out, joints = torch.rand(2, 12, 8), torch.rand(2, 12, 8)
+    points = torch.rand(2, 12, 10)
+    keep = torch.rand(2, 11) > 0.4
+    losses = core_losses(model, joint_out, points, points.roll(1, 1), joints, keep)
+    by_hand = ((joint_out[:, :-1] - joints[:, 1:]) ** 2)[keep].mean()  # MSE over the taught steps only
+    assert torch.allclose(losses["joint_loss"], by_hand)
+    everything = core_losses(model, joint_out, points, points.roll(1, 1), joints)
+    assert torch.allclose(losses["point_loss"], everything["point_loss"])  # what it sees is taught throughout
+    assert torch.allclose(core_losses(model, joint_out, points, points.roll(1, 1), joints, torch.ones(2, 11, dtype=torch.bool))["joint_loss"],
+                          everything["joint_loss"])
+
+
 def test_hold_is_a_share_and_its_pause_a_positive_count():
     with pytest.raises(ValueError, match="TrainConfig.hold"):
         TrainConfig(hold=1.5)

@@ -348,8 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "lessons' reading on a held cup plus U(0, S) ([0, 1] scale), inputs and the targets after a stalled "
                    "step alike: grasps that stall wider, as on a cup off the hand's axis (0: none, the default)")
     p.add_argument("--hold", type=float, help="the share of windows in which the arm stands still: one frame repeats "
-                   "U(1, --hold-steps) more times, its target a command to stay, so that the model keys which cup comes "
-                   "next to what it did, not to the clock (0: none, the default)")
+                   "U(1, --hold-steps) more times and the joint loss skips the repeats (their commands are not taught), so "
+                   "that the model keys which cup comes next to what it did, not to the clock (0: none, the default)")
     p.add_argument("--hold-steps", type=int, help="the longest pause of --hold, in steps (default 20)")
     p.add_argument("--shift-joints", metavar="I,J,...", help="the joints --joint-shift moves (default: all)")
     p.add_argument("--point-loss-weight", type=float, help="weight of the attention points' prediction loss (default "

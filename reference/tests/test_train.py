@@ -270,7 +270,8 @@ def test_a_pause_teaches_no_command_and_the_rest_are_taught_as_before():
     assert torch.allclose(losses["joint_loss"], by_hand)
     everything = core_losses(model, joint_out, points, points.roll(1, 1), joints)
     assert torch.allclose(losses["point_loss"], everything["point_loss"])  # what it sees is taught throughout
-    assert torch.allclose(core_losses(model, joint_out, points, points.roll(1, 1), joints, torch.ones(2, 11, dtype=torch.bool))["joint_loss"],
+    all_taught = torch.ones(2, 11, dtype=torch.bool)
+    assert torch.allclose(core_losses(model, joint_out, points, points.roll(1, 1), joints, all_taught)["joint_loss"],
                           everything["joint_loss"])
 
 

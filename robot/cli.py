@@ -252,7 +252,7 @@ def _collect(args: argparse.Namespace) -> None:
 
     positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
     config = CollectConfig(positions, args.per_position, args.seed, args.jitter, args.image_noise)
-    teacher = TeacherConfig(steps=args.steps, aim_error=args.aim_error, blind=args.blind)
+    teacher = TeacherConfig(steps=args.steps, aim_error=args.aim_error, blind=args.blind, tempo=args.tempo)
     demos, seeds = collect(config, teacher)
     save_dataset(to_dataset(demos, seeds, config, teacher), args.out)
     gif = write_gif(demos[0], args.out / "demonstration.gif")
@@ -444,6 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=400, help="steps per demonstration at 10 Hz")
     p.add_argument("--aim-error", type=float, default=0.0, help="each grasp aims off the cup's axis along the "
                    "fingers by a seeded U(-M, M) m, e.g. 0.004: the lessons then show stalled grasps (default 0)")
+    p.add_argument("--tempo", type=float, default=0.0, help="each cup's share of the lesson's time is scaled by a "
+                   "seeded U(1-T, 1+T), e.g. 0.2, the total kept: the phases do not keep time (default 0, equal shares)")
     p.add_argument("--blind", action="store_true", help="the teacher plans as if the stack stood at the taught "
                    "position, wherever --jitter put it: the lessons show the stalled grasps a replaying model meets")
     p.set_defaults(func=_collect)

@@ -41,6 +41,14 @@ class TeacherConfig:
     # plans every grasp and place as if the stack stood at the taught position, wherever it stands: the hand replays
     # the taught plan, as a model blind to millimetres does, and the lesson shows the stalls that replay meets
     blind: bool = False
+    # each cup's share of the time is scaled by U(1 - tempo, 1 + tempo) (one draw per cup; the shares are then
+    # rescaled to the same total): the phases of a lesson do not keep time, so a model taught several such lessons
+    # must read from the scene, not from the clock, which cup comes next
+    tempo: float = 0.0
+
+    def __post_init__(self):
+        if not 0.0 <= self.tempo < 1.0:
+            raise ValueError(f"TeacherConfig.tempo: {self.tempo} is outside [0, 1)")
 
 
 @dataclass(frozen=True)
@@ -104,7 +112,7 @@ class Teacher:
         """The whole task in closed loop with the simulator, one command every 1/rate_hz s.
 
         Each cup's moves are planned when its turn comes, from where the cups are then (a nudged cup is
-        still found), within an equal share of the time; the rest of the time returns the arm home.
+        still found), within an equal share of the time (unequal with `tempo`); the rest returns the arm home.
         """
         cfg = self.config
         shift = min((task.cup_pose(i)[0] for i in range(task.cups)), key=lambda p: p[2]) - task.layout.start(position)
@@ -113,7 +121,7 @@ class Teacher:
         unseen = moved - seen
         goals = [g + seen for g in task.layout.pyramid(position)]
         home_steps = cfg.steps // 20  # 2 s at the teaching rate: the way home is one short move
-        per_cup = (cfg.steps - home_steps) // task.cups
+        shares = self.shares((cfg.steps - home_steps) // task.cups * task.cups, task.cups, rng)
         images, joints, commands = [], [], []
         last = task.servo.measured()
         placed: list[int] = []
@@ -122,7 +130,7 @@ class Teacher:
                 remaining = [i for i in range(task.cups) if i not in placed]
                 cup = max(remaining, key=lambda i: task.cup_pose(i)[0][2])  # the top of the stack
                 aim = (rng or np.random.default_rng()).uniform(-cfg.aim_error, cfg.aim_error) if cfg.aim_error else 0.0
-                frames, steps = self.cup_keyframes(task, goals[level], task.cup_pose(cup)[0] - unseen, aim), per_cup
+                frames, steps = self.cup_keyframes(task, goals[level], task.cup_pose(cup)[0] - unseen, aim), shares[level]
                 placed.append(cup)
             else:
                 frames, steps = [], cfg.steps - len(commands)
@@ -135,6 +143,13 @@ class Teacher:
                 task.advance(1.0 / cfg.rate_hz)
                 last = command
         return Demonstration(position, np.array(images), np.array(joints), np.array(commands), task.outcome())
+
+    def shares(self, total: int, cups: int, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Steps given to each cup, `total` in all: equal, or with `tempo` each scaled by a draw from `rng`."""
+        if not self.config.tempo:
+            return np.full(cups, total // cups)
+        scale = (rng or np.random.default_rng()).uniform(1 - self.config.tempo, 1 + self.config.tempo, cups)
+        return np.diff(np.round(np.r_[0.0, np.cumsum(scale)] / scale.sum() * total).astype(int))
 
     def timed(self, start: np.ndarray, frames: list[Keyframe], steps: int) -> np.ndarray:
         """`steps` joint commands from `start` through the keyframes (then home when there are none).

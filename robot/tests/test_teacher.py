@@ -13,7 +13,7 @@ from robot.collect import CollectConfig, collect, to_dataset
 from robot.scene import POSITIONS
 from robot.servo import ServoConfig
 from robot.task import StackingTask
-from robot.teacher import HOME, Teacher, TeacherConfig
+from robot.teacher import HOME, OPEN, Teacher, TeacherConfig
 
 
 @pytest.mark.parametrize("speed", [1, 2, 3])
@@ -130,6 +130,31 @@ def test_a_grasp_aimed_off_the_axis_stalls_the_fingers_wider_and_the_lesson_stil
     assert len(held) == 3 and np.all(np.abs(centred - 30.0) < 0.5)
     assert list(np.argsort(held)) == list(np.argsort(aims))
     assert held.max() - centred.max() > 1.5  # the 4 mm aim
+
+
+def _closing_steps(demo) -> np.ndarray:
+    """The steps at which the finger command starts to close, one per grasp."""
+    closing = demo.commands[:, 7] < OPEN - 1e-6
+    return np.flatnonzero(closing[1:] & ~closing[:-1]) + 1
+
+
+def test_a_lesson_with_tempo_gives_each_cup_its_drawn_share_and_still_stacks(task, demo_c):
+    """TeacherConfig.tempo: the three cups' shares of the 378 steps follow one U(0.8, 1.2) draw each from the run's
+    generator, rescaled to the same total; within its share a cup's moves stretch and its pauses (1.6 s) do not,
+    so each grasp closes where the nominal lesson's does, its moving time scaled by the share's."""
+    task.reset("C", HOME)
+    lesson = Teacher(TeacherConfig(tempo=0.2)).run(task, "C", rng=np.random.default_rng(7))
+    assert lesson.outcome.success, lesson.outcome.reason
+    scale = np.random.default_rng(7).uniform(0.8, 1.2, 3)
+    shares = np.diff(np.round(np.r_[0.0, np.cumsum(scale)] / scale.sum() * 378))
+    assert shares.sum() == 378 and np.ptp(shares) > 10
+    starts, nominal_starts = np.r_[0, np.cumsum(shares)[:2]], np.array([0, 126, 252])
+    pauses = 16  # settle 3 + close 5 + settle 3 + open 5 steps per cup
+    before = _closing_steps(demo_c) - nominal_starts - 3  # moving steps before the grasp's settle
+    expected = starts + 3 + before * (shares - pauses) / (126 - pauses)
+    np.testing.assert_allclose(_closing_steps(lesson), expected, atol=2)
+    with pytest.raises(ValueError, match="tempo"):
+        TeacherConfig(tempo=1.0)
 
 
 def test_a_blind_teacher_grasps_where_the_taught_position_puts_the_cups_and_its_lesson_shows_the_stall(task, demo_c):

@@ -121,7 +121,7 @@ class Teacher:
         unseen = moved - seen
         goals = [g + seen for g in task.layout.pyramid(position)]
         home_steps = cfg.steps // 20  # 2 s at the teaching rate: the way home is one short move
-        shares = self.shares((cfg.steps - home_steps) // task.cups * task.cups, task.cups, rng)
+        shares = self.shares((cfg.steps - home_steps) // task.cups, task.cups, rng)
         images, joints, commands = [], [], []
         last = task.servo.measured()
         placed: list[int] = []
@@ -144,12 +144,12 @@ class Teacher:
                 last = command
         return Demonstration(position, np.array(images), np.array(joints), np.array(commands), task.outcome())
 
-    def shares(self, total: int, cups: int, rng: np.random.Generator | None = None) -> np.ndarray:
-        """Steps given to each cup, `total` in all: equal, or with `tempo` each scaled by a draw from `rng`."""
+    def shares(self, per_cup: int, cups: int, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Steps given to each cup, `per_cup * cups` in all: equal, or with `tempo` each scaled by a draw from `rng`."""
         if not self.config.tempo:
-            return np.full(cups, total // cups)
+            return np.full(cups, per_cup)
         scale = (rng or np.random.default_rng()).uniform(1 - self.config.tempo, 1 + self.config.tempo, cups)
-        return np.diff(np.round(np.r_[0.0, np.cumsum(scale)] / scale.sum() * total).astype(int))
+        return np.diff(np.round(np.r_[0.0, np.cumsum(scale)] / scale.sum() * per_cup * cups).astype(int))
 
     def timed(self, start: np.ndarray, frames: list[Keyframe], steps: int) -> np.ndarray:
         """`steps` joint commands from `start` through the keyframes (then home when there are none).

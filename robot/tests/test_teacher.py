@@ -111,11 +111,15 @@ def test_train_warns_about_demonstrations_of_another_arm(capsys, tmp_path):
     assert "warning" in err and "kd" in err and str(tmp_path) in err
 
 
+def _closing_steps(demo, below: float = OPEN - 1e-6) -> np.ndarray:
+    """The steps at which the finger command falls below `below` (by default: starts to close), one per grasp."""
+    closing = demo.commands[:, 7] < below
+    return np.flatnonzero(closing[1:] & ~closing[:-1]) + 1
+
+
 def _held_readings_mm(demo) -> np.ndarray:
     """The fingers' reading (mm) 6 periods after each closing command: on the cup, before the lift."""
-    closing = demo.commands[:, 7] < 0.035
-    closes = np.flatnonzero(np.diff(closing.astype(int)) > 0) + 1
-    return demo.joints[closes + 6, 7] * 1000
+    return demo.joints[_closing_steps(demo, 0.035) + 6, 7] * 1000
 
 
 def test_a_grasp_aimed_off_the_axis_stalls_the_fingers_wider_and_the_lesson_still_stacks(task, demo_c):
@@ -130,12 +134,6 @@ def test_a_grasp_aimed_off_the_axis_stalls_the_fingers_wider_and_the_lesson_stil
     assert len(held) == 3 and np.all(np.abs(centred - 30.0) < 0.5)
     assert list(np.argsort(held)) == list(np.argsort(aims))
     assert held.max() - centred.max() > 1.5  # the 4 mm aim
-
-
-def _closing_steps(demo) -> np.ndarray:
-    """The steps at which the finger command starts to close, one per grasp."""
-    closing = demo.commands[:, 7] < OPEN - 1e-6
-    return np.flatnonzero(closing[1:] & ~closing[:-1]) + 1
 
 
 def test_a_lesson_with_tempo_gives_each_cup_its_drawn_share_and_still_stacks(task, demo_c):

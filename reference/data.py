@@ -5,6 +5,10 @@ A dataset is a directory with
     joints.npy        float32 (N, T, D)   raw joint units
     joint_bounds.npy  float32 (2, D)      row 0 minimum, row 1 maximum per joint
     dataset.json      {"rate_hz": float, "positions": [str] * N, "provenance": str, ...}  (optional)
+    targets.npy       float32 (N, T, D)   raw joint units (optional): what each step's next command should
+                      reach, where it is not the sequence's own next joints (a closed-loop rollout relabelled
+                      from its lesson, robot.relabel); a step of NaN is not taught; without the file the
+                      targets are joints.npy
 or, as EIPL's tutorials lay their data out, a directory with `train/` and
 `test/` subfolders of images.npy and joints.npy, and joint_bounds.npy (and an
 optional dataset.json) beside them: the train split is the dataset, the test
@@ -51,6 +55,7 @@ class Dataset:
     joints: np.ndarray  # float32 (N, T, D), raw
     joint_bounds: np.ndarray  # float32 (2, D)
     meta: dict[str, Any] = field(default_factory=dict)
+    targets: np.ndarray | None = None  # float32 (N, T, D), raw; None: the joints are their own targets
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -69,6 +74,13 @@ class Dataset:
     def joint_tensor(self) -> torch.Tensor:
         """(N, T, D) float32 normalised to [0, 1]."""
         return torch.from_numpy(normalize_joints(self.joints, self.joint_bounds)).float()
+
+    def target_tensor(self) -> torch.Tensor:
+        """(N, T, D) float32 normalised: the targets (index t + 1 is what output t predicts; NaN where not taught),
+        the joints without them."""
+        if self.targets is None:
+            return self.joint_tensor()
+        return torch.from_numpy(normalize_joints(self.targets, self.joint_bounds)).float()
 
 
 def _load_array(path: Path) -> np.ndarray:
@@ -104,21 +116,33 @@ def validate(data: Dataset, root: Path, bounds_path: Path | None = None, meta_pa
     _require(bool(np.isfinite(bounds).all()), bounds_path, "contains NaN or infinite values")
     bad = np.flatnonzero(bounds[1] <= bounds[0])
     _require(bad.size == 0, bounds_path, f"max <= min for joint(s) {bad.tolist()}")
-    finite = np.isfinite(joints)
-    if not finite.all():
-        n, t, d = np.argwhere(~finite)[0]
-        raise DatasetError(f"{joints_path}: NaN or infinite value at sequence {n}, step {t}, joint {d}")
-    outside = (joints < bounds[0]) | (joints > bounds[1])
-    if outside.any():
-        n, t, d = np.argwhere(outside)[0]
-        raise DatasetError(f"{joints_path}: sequence {n}, step {t}, joint {d} = {joints[n, t, d]} lies outside "
-                           f"joint_bounds [{bounds[0, d]}, {bounds[1, d]}]")
+    _check_joint_values(joints, joints_path, bounds)
+    if data.targets is not None:
+        targets_path = root / "targets.npy"
+        _require(data.targets.dtype == np.float32, targets_path, f"dtype {data.targets.dtype}, expected float32")
+        _require(data.targets.shape == joints.shape, targets_path,
+                 f"shape {data.targets.shape} does not match joints.npy's {joints.shape}")
+        untaught = np.isnan(data.targets).all(axis=-1)
+        _check_joint_values(np.where(untaught[..., None], joints, data.targets), targets_path, bounds)
     rate = data.meta.get("rate_hz")
     _require(isinstance(rate, (int, float)) and rate > 0, meta_path, f"rate_hz must be a positive number, got {rate!r}")
     positions = data.meta.get("positions")
     if positions is not None:
         _require(isinstance(positions, list) and len(positions) == joints.shape[0], meta_path,
                  f"positions must list one entry per sequence ({joints.shape[0]}), got {positions!r}")
+
+
+def _check_joint_values(values: np.ndarray, path: Path, bounds: np.ndarray) -> None:
+    """Every value finite and within the bounds; the first offender named."""
+    finite = np.isfinite(values)
+    if not finite.all():
+        n, t, d = np.argwhere(~finite)[0]
+        raise DatasetError(f"{path}: NaN or infinite value at sequence {n}, step {t}, joint {d}")
+    outside = (values < bounds[0]) | (values > bounds[1])
+    if outside.any():
+        n, t, d = np.argwhere(outside)[0]
+        raise DatasetError(f"{path}: sequence {n}, step {t}, joint {d} = {values[n, t, d]} lies outside "
+                           f"joint_bounds [{bounds[0, d]}, {bounds[1, d]}]")
 
 
 def is_eipl_layout(root: str | os.PathLike) -> bool:
@@ -160,6 +184,7 @@ def load_dataset(root: str | os.PathLike, split: str = "train") -> Dataset:
         joints=_load_array(arrays / "joints.npy"),
         joint_bounds=_load_array(bounds_path),
         meta=meta,
+        targets=_load_array(arrays / "targets.npy") if (arrays / "targets.npy").exists() else None,
     )
     validate(data, arrays, bounds_path, meta_path)
     return data
@@ -179,10 +204,13 @@ def save_dataset(data: Dataset, root: str | os.PathLike) -> None:
         np.save(tmp / "images.npy", data.images)
         np.save(tmp / "joints.npy", data.joints)
         np.save(tmp / "joint_bounds.npy", data.joint_bounds)
+        if data.targets is not None:
+            np.save(tmp / "targets.npy", data.targets)
         (tmp / META_FILE).write_text(json.dumps(data.meta, indent=2) + "\n")
         # whatever else the directory holds (a figure, the user's notes) stays
         for item in root.iterdir() if root.is_dir() else ():
-            if not (tmp / item.name).exists():
+            # an old targets.npy would relabel data written without one
+            if not (tmp / item.name).exists() and item.name != "targets.npy":
                 (shutil.copytree if item.is_dir() else shutil.copy2)(item, tmp / item.name)
 
     # a kill while writing leaves the old dataset or the complete new one, never a mix

@@ -119,7 +119,9 @@ def core_losses(model: DPLModel, joint_out: torch.Tensor, dec_points: torch.Tens
     out, target = joint_out[:, :-1], joints[:, 1:]
     if commanded is not None:
         out, target = out[commanded], target[commanded]
-    if model.softmax_transform is not None:
+    if not len(target):  # a batch with no taught step (all of a relabelled rollout's steps unlabelled) adds nothing
+        joint = out.sum() * 0.0
+    elif model.softmax_transform is not None:
         joint = model.softmax_transform.loss(out, target)
     else:
         joint = F.mse_loss(out.float(), target)
@@ -490,6 +492,12 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     if not cfg.channels_last:
         images_all = images_all.contiguous()
     joints_all = dataset.joint_tensor()
+    # relabelled rollouts (Dataset.targets) learn their lesson's next joints from their own inputs; the augmentations
+    # that rewrite targets from the inputs would overwrite those labels
+    targets_all = dataset.target_tensor() if dataset.targets is not None else None
+    if targets_all is not None and (cfg.finger_stall or cfg.mix):
+        raise ValueError("TrainConfig.finger_stall, mix: they derive targets from the inputs; this dataset has its own "
+                         "targets (targets.npy)")
     held = held_reading(joints_all)
     train_model: torch.nn.Module = model
     if world > 1:
@@ -540,7 +548,11 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             warm = min(min(start for _, start in batch), cfg.burn_in)
             sequences = torch.tensor([i for i, _ in batch])
             span = torch.stack([window_frames(start, warm, length, cfg, gen) for _, start in batch])
-            commanded = taught_commands(span, warm).to(device) if cfg.hold else None
+            commanded = taught_commands(span, warm) if cfg.hold else None
+            if targets_all is not None:  # a relabelled rollout's steps without a label (NaN) are not taught
+                labelled = ~targets_all[sequences[:, None], span[:, warm + 1:]].isnan().any(-1)
+                commanded = labelled if commanded is None else commanded & labelled
+            commanded = commanded.to(device) if commanded is not None else None
             if frozen:
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
@@ -550,6 +562,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                                                    joints_all[partners[:, None], span], cfg.mix, gen)
                 points = shifted_points(points, cfg, gen)
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
+                if targets_all is not None:
+                    joints = targets_all[sequences[:, None], span]
                 x_joints = shifted_joints(noisy_joints(x_joints, cfg, gen), shift_mask, cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
@@ -562,6 +576,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             else:
                 images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
+                if targets_all is not None:
+                    joints = targets_all[sequences[:, None], span]
                 x_images, x_joints = augment(images, x_joints, cfg, gen)
                 x_images, x_joints = x_images.to(device), shifted_joints(x_joints, shift_mask, cfg, gen).to(device)
                 images, joints = images[:, warm:].to(device), joints[:, warm:].to(device)
@@ -632,7 +648,9 @@ def _validation_losses(model: DPLModel, validation: Dataset, cfg: TrainConfig, r
     with torch.no_grad(), torch.autocast(torch.device(device).type, dtype=torch.bfloat16, enabled=bf16_autocast(cfg, device)):
         out = model(images, joints)
     with torch.no_grad():
-        parts = sequence_losses(model, out, images, joints)
+        targets = validation.target_tensor().to(device)
+        labelled = ~targets[:, 1:].isnan().any(-1) if validation.targets is not None else None
+        parts = sequence_losses(model, out, images, targets, labelled)
     return {"val_loss": weighted_loss(parts, cfg, ramp).item(), **{f"val_{k}": v.item() for k, v in parts.items()}}
 
 

@@ -259,6 +259,17 @@ def _collect(args: argparse.Namespace) -> None:
     print(f"wrote {len(demos)} demonstrations ({', '.join(d.position for d in demos)}) to {args.out}, and {gif}")
 
 
+def _relabel(args: argparse.Namespace) -> None:
+    from .relabel import RelabelConfig, relabel
+
+    record = relabel(args.model, args.data, args.out, RelabelConfig(args.trials, args.seed, args.feedback))
+    rollouts = record["rollouts"]
+    stacked = sum(r["success"] for r in rollouts)
+    taught = sum(r["steps_taught"] for r in rollouts)
+    print(f"wrote {args.out}: the lessons of {args.data} and {len(rollouts)} trials of {args.model} ({stacked} stacked), "
+          f"{taught} of their steps labelled from their lessons")
+
+
 def _eval(args: argparse.Namespace) -> None:
     from .evaluate import EvalConfig, evaluate
 
@@ -449,6 +460,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--blind", action="store_true", help="the teacher plans as if the stack stood at the taught "
                    "position, wherever --jitter put it: the lessons show the stalled grasps a replaying model meets")
     p.set_defaults(func=_collect)
+
+    p = sub.add_parser("relabel", help="a model's own 1x trials at its lessons' positions, each step labelled with "
+                       "the joints its lesson reaches next from the same point of the task (DAgger, the lesson as "
+                       "the expert), written with the lessons as one dataset (targets.npy)")
+    p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
+    p.add_argument("--data", required=True, type=Path, help="the lessons (a dataset that names its positions)")
+    p.add_argument("--out", required=True, type=Path, help="dataset directory")
+    p.add_argument("--trials", type=int, default=5, help="trials per position")
+    p.add_argument("--seed", type=int, default=100, help="the trials' seed (the evaluation's are 0 and up)")
+    p.add_argument("--feedback", type=float, default=0.0, help="the blend the model is deployed with, as hsarnn eval")
+    p.set_defaults(func=_relabel)
 
     p = sub.add_parser("eval", help="closed-loop evaluation in the simulator at k-times speed (the paper's Table 1)")
     p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")

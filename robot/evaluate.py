@@ -139,6 +139,7 @@ class Trial:
     points: np.ndarray  # (steps, 2k) attention points of each input image
     frames: list[np.ndarray] = field(default_factory=list)
     latencies: np.ndarray = field(default_factory=lambda: np.empty(0))
+    held: np.ndarray = field(default_factory=lambda: np.empty(0, int))  # (steps,) cup in the hand after each step, -1: none
 
 
 def run_trial(task: StackingTask, agent, position: str, trial: int, config: EvalConfig, keep_frames: bool = False) -> Trial:
@@ -146,7 +147,7 @@ def run_trial(task: StackingTask, agent, position: str, trial: int, config: Eval
     task.reset(position, HOME, config.jitter, rng)
     agent.reset()
     period = 1.0 / (config.rate_hz * config.speed)
-    commanded, measured, points, latencies, frames = [], [], [], [], []
+    commanded, measured, points, latencies, frames, held = [], [], [], [], [], []
     for _ in range(config.steps):
         image, joints = task.observe(config.image_noise, rng)
         tic = time.perf_counter()
@@ -157,6 +158,7 @@ def run_trial(task: StackingTask, agent, position: str, trial: int, config: Eval
         commanded.append(command)
         measured.append(joints)
         points.append(attention)
+        held.append(-1 if task.held is None else task.held)
         if keep_frames:
             frames.append(image)
     task.advance(config.settle_seconds)
@@ -164,7 +166,7 @@ def run_trial(task: StackingTask, agent, position: str, trial: int, config: Eval
     carried = [f"cup{cup} with cup{held}" for cup, held in sorted(task.carried)]
     return Trial(outcome.success, outcome.reason, len(task.grasped), carried, float(task.sunk.max() * 1e3),
                  np.array(commanded), np.array(measured),
-                 np.array(points), frames, np.array(latencies))
+                 np.array(points), frames, np.array(latencies), np.array(held))
 
 
 def evaluate(model_path: str | Path, backend: str, out: str | Path, config: EvalConfig = EvalConfig(),

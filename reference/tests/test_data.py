@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -100,3 +101,44 @@ def test_eipl_tutorial_layout_loads_without_dataset_json(eipl_dir, tiny_data):
     np.save(tmp_path / "test" / "joints.npy", tiny_data.joints[[1]].astype(np.float64))
     with pytest.raises(DatasetError, match=r"test/joints.npy: dtype float64"):
         load_validation(tmp_path)
+
+
+def _relabelled(data):
+    """`data` with targets: its own joints one step on, the last step and sequence 1's step 3 not taught (NaN)."""
+    targets = np.concatenate([data.joints[:, 1:], np.full_like(data.joints[:, :1], np.nan)], axis=1)
+    targets[1, 3] = np.nan
+    return dataclasses.replace(data, targets=targets)
+
+
+def test_targets_round_trip_with_untaught_steps_and_default_to_the_joints(tmp_path, tiny_data):
+    assert tiny_data.targets is None
+    np.testing.assert_array_equal(tiny_data.target_tensor().numpy(), tiny_data.joint_tensor().numpy())
+    save_dataset(_relabelled(tiny_data), tmp_path / "data")
+    data = load_dataset(tmp_path / "data")
+    np.testing.assert_array_equal(data.targets, _relabelled(tiny_data).targets)
+    targets = data.target_tensor().numpy()
+    np.testing.assert_allclose(targets[:, :-1], data.joint_tensor().numpy()[:, 1:] * np.where(np.isnan(targets[:, :-1]), np.nan, 1))
+    assert np.isnan(targets[1, 3]).all() and np.isnan(targets[:, -1]).all()
+    # data written again without targets drops the old file instead of keeping it beside the new joints
+    save_dataset(tiny_data, tmp_path / "data")
+    assert load_dataset(tmp_path / "data").targets is None
+
+
+def _partly_nan(arr):
+    arr = arr.copy()
+    arr[0, 2, 1] = np.nan
+    return arr
+
+
+@pytest.mark.parametrize("corrupt, problem", [
+    (lambda a: a[:, :10], "does not match joints.npy"),
+    (lambda a: a.astype(np.float64), "dtype float64, expected float32"),
+    (_outside, "sequence 0, step 3, joint 5"),
+    (_partly_nan, "NaN or infinite value at sequence 0, step 2, joint 1"),
+], ids=["shape", "dtype", "outside bounds", "part of a step NaN"])
+def test_bad_targets_are_refused_naming_the_file(tmp_path, tiny_data, corrupt, problem):
+    save_dataset(_relabelled(tiny_data), tmp_path / "data")
+    _edit("targets.npy", corrupt)(tmp_path / "data")
+    with pytest.raises(DatasetError) as err:
+        load_dataset(tmp_path / "data")
+    assert "targets.npy" in str(err.value) and problem in str(err.value)

@@ -622,3 +622,33 @@ def test_bf16_autocast_runs_only_where_the_cpu_has_native_bfloat16(native, tiny_
     fell_back = [w for w in caught if "no native bfloat16" in str(w.message)]
     assert enabled and set(enabled) == {native}
     assert len(fell_back) == (0 if native else 1)
+
+
+@pytest.mark.parametrize("frozen", [False, True])
+def test_targets_replace_the_next_joints_and_untaught_steps_teach_nothing(tiny_data, tmp_path, frozen):
+    """A dataset's own targets (Dataset.targets, a relabelled rollout's) are what the joint loss compares with:
+    targets equal to the joints train bit for bit as no targets; other targets train otherwise; NaN steps are left
+    out of the joint loss, so targets that are NaN wherever they differ from the joints train as the joints."""
+    import numpy as np
+
+    cfg = TrainConfig(**{**SHORT.__dict__, "epochs": 2, "window": 10, "burn_in": 2, "batch_size": 2,
+                         "freeze_vision_after": int(frozen)})
+    plain = train(_config("sarnn"), tiny_data, tmp_path / "plain", cfg, progress=False)
+    same = train(_config("sarnn"), dataclasses.replace(tiny_data, targets=tiny_data.joints.copy()), tmp_path / "same", cfg,
+                 progress=False)
+    _assert_same_weights(_weights(plain.model), _weights(same.model))
+    other = tiny_data.joints.copy()
+    other[:, 8:12] = tiny_data.joints[:, 8:9]  # the hand told to hold still for four steps
+    moved = train(_config("sarnn"), dataclasses.replace(tiny_data, targets=other), tmp_path / "moved", cfg, progress=False)
+    assert moved.final_losses["joint_loss"] != plain.final_losses["joint_loss"]
+    untaught = tiny_data.joints.copy()
+    untaught[:, 9:12] = np.nan  # the steps where `other` differs from the joints, not taught
+    masked = train(_config("sarnn"), dataclasses.replace(tiny_data, targets=untaught), tmp_path / "masked", cfg,
+                   progress=False)
+    nowhere = train(_config("sarnn"), dataclasses.replace(tiny_data, targets=np.full_like(other, np.nan)),
+                    tmp_path / "nowhere", cfg, progress=False)
+    assert nowhere.final_losses["joint_loss"] == 0.0 and math.isfinite(nowhere.final_losses["loss"])
+    assert math.isfinite(masked.final_losses["joint_loss"]) and masked.final_losses["joint_loss"] > 0.0
+    with pytest.raises(ValueError, match="targets.npy"):
+        train(_config("sarnn"), dataclasses.replace(tiny_data, targets=other), tmp_path / "stall",
+              TrainConfig(**{**cfg.__dict__, "finger_stall": 0.1}), progress=False)

@@ -1,0 +1,135 @@
+"""`hsarnn relabel`: a model's own closed-loop trials at the taught positions, each step labelled with the joints
+its lesson reaches next from the same point of the task (DAgger with the lesson as the expert).
+
+A model trained on its lessons alone never sees the states its own closed loop reaches (a grasp that came late, a
+hand a millimetre low, fingers that stalled wider), and from there it follows the clock or its own error. Here
+each trial is aligned to its lesson by dynamic time warping over the normalised joints, constrained to the same
+phase of the task (how many times the hand has taken or let go of a cup: in the trial the simulator's grasp
+state, in the lesson its fingers' reading). The trial's step t is then taught the lesson's joints one step after
+the lesson step it aligns with: a grasp that waits is taught to close, a hand that pressed to rise back, a second
+cup taken late to go to the second cup's place. Steps in a phase that the lesson never reaches are not taught
+(NaN targets). No demonstration is added: the labels are the lessons' own joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .scene import TAUGHT
+
+
+def lesson_phases(fingers: np.ndarray) -> np.ndarray:
+    """(T,) phase of each step of a lesson from its fingers' reading: the number of times so far the fingers have
+    crossed halfway between their widest and narrowest reading (closing on a cup, then opening to let it go)."""
+    closed = fingers < 0.5 * (fingers.max() + fingers.min())
+    return np.concatenate([[0], np.cumsum(closed[1:] != closed[:-1])])
+
+
+def trial_phases(held: np.ndarray) -> np.ndarray:
+    """(T,) phase of each observation of a trial from the cup in the hand after each step (-1: none): the number of
+    changes of the held cup before the observation."""
+    before = np.concatenate([[-1], held[:-1]])
+    return np.concatenate([[0], np.cumsum(before[1:] != before[:-1])])
+
+
+def align(trial: np.ndarray, lesson: np.ndarray, trial_phase: np.ndarray, lesson_phase: np.ndarray) -> np.ndarray:
+    """(T,) the lesson step each trial step aligns with, -1 where its phase lies beyond the lesson's.
+
+    Dynamic time warping of `trial` (T, D) to `lesson` (S, D) (normalised joints) under the squared distance, steps
+    matched only within the same phase, from both first steps to the trial's last matched step and whichever lesson
+    step fits it best, the later of equals (the trial may stop anywhere in the lesson). A trial step matched with several lesson steps
+    takes the last of them."""
+    usable = int(np.searchsorted(trial_phase, lesson_phase.max(), side="right"))
+    index = np.full(len(trial), -1)
+    if usable == 0:
+        return index
+    cost = ((trial[:usable, None, :] - lesson[None, :, :]) ** 2).sum(-1)
+    cost[trial_phase[:usable, None] != lesson_phase[None, :]] = np.inf
+    total = np.full((usable + 1, len(lesson) + 1), np.inf)
+    total[0, 0] = 0.0
+    for i in range(1, usable + 1):
+        row, above = total[i], total[i - 1]
+        diagonal_or_up = np.minimum(above[:-1], above[1:]) + cost[i - 1]
+        for j in range(1, len(lesson) + 1):  # the left neighbour is this row's own: sequential
+            row[j] = min(diagonal_or_up[j - 1], row[j - 1] + cost[i - 1, j - 1])
+    last = total[usable, 1:]
+    i, j = usable, len(last) - int(np.argmin(last[::-1]))  # of equal fits, the later lesson step
+    if not np.isfinite(total[i, j]):
+        return index
+    while i > 0:
+        index[i - 1] = max(index[i - 1], j - 1)
+        moves = ((total[i - 1, j - 1], i - 1, j - 1), (total[i - 1, j], i - 1, j), (total[i, j - 1], i, j - 1))
+        _, i, j = min(moves)
+    return index
+
+
+def relabelled_targets(trial: np.ndarray, lesson: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """(T, D) targets of a trial in the joints' units: step t + 1 is the lesson's joints one step after the lesson
+    step that trial step t aligns with; NaN at the first step and after unaligned ones."""
+    targets = np.full(trial.shape, np.nan, dtype=np.float32)
+    aligned = np.flatnonzero(index[:-1] >= 0)
+    targets[aligned + 1] = lesson[np.minimum(index[aligned] + 1, len(lesson) - 1)]
+    return targets
+
+
+@dataclass(frozen=True)
+class RelabelConfig:
+    trials: int = 5  # per taught position
+    seed: int = 100  # the trials' seeds; keep them apart from the evaluation's (0 and up)
+    feedback: float = 0.0  # the blend the model is deployed with (robot.evaluate.Feedback)
+
+
+def relabel(model_path: str | Path, lessons_path: str | Path, out: str | Path, config: RelabelConfig = RelabelConfig(),
+            progress: bool = True) -> dict:
+    """The lessons and the model's relabelled 1x trials at their positions, as one dataset at `out`."""
+    from reference.data import Dataset, load_dataset, normalize_joints, save_dataset
+
+    from .evaluate import EvalConfig, Feedback, RustPolicy, run_trial
+    from .task import StackingTask
+
+    lessons = load_dataset(lessons_path)
+    positions = lessons.meta.get("positions")
+    if not positions:
+        raise ValueError(f"{lessons_path}: dataset.json names no positions; the trials need each lesson's")
+    low, high = lessons.joint_bounds
+    normal = normalize_joints(lessons.joints, lessons.joint_bounds)
+    phases = [lesson_phases(j[:, -1]) for j in lessons.joints]
+    agent = RustPolicy(model_path)
+    agent = Feedback(agent, config.feedback) if config.feedback else agent
+    eval_config = EvalConfig(speed=1.0, steps=lessons.shape[1], rate_hz=lessons.meta["rate_hz"], seed=config.seed,
+                             feedback=config.feedback)
+    images, joints, targets, record = [lessons.images], [lessons.joints], [lessons.joints], []
+    task = StackingTask()
+    jobs = [(p, k) for p in dict.fromkeys(positions) for k in range(config.trials)]
+    try:
+        for position, k in tqdm(jobs, desc="relabel", unit="trial", disable=not progress):
+            trial = run_trial(task, agent, position, k, eval_config, keep_frames=True)
+            measured = np.clip(trial.measured, low, high).astype(np.float32)
+            trial_normal, phase = normalize_joints(measured, lessons.joint_bounds), trial_phases(trial.held)
+            # the lesson at this position that the trial fits best
+            fits = []
+            for n in (i for i, p in enumerate(positions) if p == position):
+                index = align(trial_normal, normal[n], phase, phases[n])
+                matched = index >= 0
+                error = float(np.mean(((trial_normal[matched] - normal[n][index[matched]]) ** 2).sum(-1))) if matched.any() else np.inf
+                fits.append((error, n, index))
+            error, n, index = min(fits, key=lambda f: f[0])
+            images.append(np.stack(trial.frames)[None])
+            joints.append(measured[None])
+            targets.append(relabelled_targets(measured, lessons.joints[n], index)[None])
+            record.append({"position": position, "trial": k, "success": bool(trial.success), "reason": trial.reason,
+                           "cups_grasped": trial.cups_grasped, "lesson": n, "steps_taught": int((index[:-1] >= 0).sum()),
+                           "alignment_error": error})
+    finally:
+        task.close()
+    meta = {**lessons.meta, "positions": list(positions) + [r["position"] for r in record],
+            "relabelled": {"model": str(model_path), "lessons": str(lessons_path), "trials": config.trials,
+                           "seed": config.seed, "feedback": config.feedback, "rollouts": record},
+            "provenance": f"robot.relabel: {lessons_path} and {len(record)} closed-loop trials of {model_path}"}
+    dataset = Dataset(np.concatenate(images), np.concatenate(joints), lessons.joint_bounds, meta, np.concatenate(targets))
+    save_dataset(dataset, out)
+    return meta["relabelled"]

@@ -6,8 +6,8 @@ hand a millimetre low, fingers that stalled wider), and from there it follows th
 each trial is aligned to its lesson by dynamic time warping over the normalised joints, constrained to the same
 phase of the task (how many times the hand has taken or let go of a cup: in the trial the simulator's grasp
 state, in the lesson its fingers' reading). The trial's step t is then taught the lesson's joints one step after
-the lesson step it aligns with: a grasp that waits is taught to close, a hand that pressed to rise back, a second
-cup taken late to go to the second cup's place. Steps in a phase that the lesson never reaches are not taught
+the lesson step it aligns with (at the first of the trial's steps that align with it): a grasp that waits is
+taught to close, a hand that pressed to rise back, a second cup taken late to go to the second cup's place. Steps in a phase that the lesson never reaches are not taught
 (NaN targets). No demonstration is added: the labels are the lessons' own joints.
 """
 
@@ -69,9 +69,14 @@ def align(trial: np.ndarray, lesson: np.ndarray, trial_phase: np.ndarray, lesson
 
 def relabelled_targets(trial: np.ndarray, lesson: np.ndarray, index: np.ndarray) -> np.ndarray:
     """(T, D) targets of a trial in the joints' units: step t + 1 is the lesson's joints one step after the lesson
-    step that trial step t aligns with; NaN at the first step and after unaligned ones."""
+    step that trial step t aligns with; NaN at the first step, after unaligned steps, and after trial steps that
+    align with the same lesson step as the one before them. The lesson's next joints are a reading one step on,
+    not where the step was going: the fingers, which move at their own speed, read 34 mm one step into opening
+    to 40. Taught at every step of a trial that dwells there, that reading becomes a command to hold the fingers
+    at 34 mm, where the grasp rule still holds the cup, and the dwell feeds itself."""
     targets = np.full(trial.shape, np.nan, dtype=np.float32)
-    aligned = np.flatnonzero(index[:-1] >= 0)
+    first = np.concatenate([[True], index[1:] != index[:-1]])
+    aligned = np.flatnonzero((index[:-1] >= 0) & first[:-1])
     targets[aligned + 1] = lesson[np.minimum(index[aligned] + 1, len(lesson) - 1)]
     return targets
 
@@ -122,7 +127,8 @@ def relabel(model_path: str | Path, lessons_path: str | Path, out: str | Path, c
             joints.append(measured[None])
             targets.append(relabelled_targets(measured, lessons.joints[n], index)[None])
             record.append({"position": position, "trial": k, "success": bool(trial.success), "reason": trial.reason,
-                           "cups_grasped": trial.cups_grasped, "lesson": n, "steps_taught": int((index[:-1] >= 0).sum()),
+                           "cups_grasped": trial.cups_grasped, "lesson": n,
+                           "steps_taught": int((~np.isnan(targets[-1][0]).all(-1)).sum()),
                            "alignment_error": error})
     finally:
         task.close()

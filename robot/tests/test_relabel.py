@@ -48,8 +48,10 @@ def test_a_late_grasp_is_taught_to_close_and_then_to_go_on_as_the_lesson():
     np.testing.assert_array_equal(index[15:], [10, 11, 12, 13, 14])
     targets = relabelled_targets(trial, lesson, index)
     assert np.isnan(targets[0]).all()
-    # every waiting step (9..14) is taught the lesson's next step: close the fingers
-    np.testing.assert_array_equal(targets[10:16], np.repeat(lesson[10:11], 6, axis=0))
+    # the first waiting step (9) is taught the lesson's next step, to close the fingers; the dwell after it is not
+    # taught (relabelled_targets: a reading one step on, taught at every step of a dwell, would hold it)
+    np.testing.assert_array_equal(targets[10], lesson[10])
+    assert np.isnan(targets[11:16]).all()
     np.testing.assert_array_equal(targets[16:], lesson[11:15])
 
 

@@ -100,6 +100,11 @@ def taught_commands(frames: torch.Tensor, warm: int) -> torch.Tensor:
     return frames[:, warm + 1:] != frames[:, warm:-1]
 
 
+def labelled_steps(targets: torch.Tensor) -> torch.Tensor:
+    """(B, T - 1) of targets (B, T, D): the output steps whose target is a label, not NaN (Dataset.targets)."""
+    return ~targets[:, 1:].isnan().any(-1)
+
+
 def sequence_losses(model: DPLModel, out: SequenceOutput, images: torch.Tensor, joints: torch.Tensor,
                     commanded: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Output t predicts time t + 1: compare outputs [:-1] with clean targets [1:] (the image only at the output's
@@ -549,8 +554,10 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             sequences = torch.tensor([i for i, _ in batch])
             span = torch.stack([window_frames(start, warm, length, cfg, gen) for _, start in batch])
             commanded = taught_commands(span, warm) if cfg.hold else None
+            window_targets = None
             if targets_all is not None:  # a relabelled rollout's steps without a label (NaN) are not taught
-                labelled = ~targets_all[sequences[:, None], span[:, warm + 1:]].isnan().any(-1)
+                window_targets = targets_all[sequences[:, None], span]
+                labelled = labelled_steps(window_targets[:, warm:])
                 commanded = labelled if commanded is None else commanded & labelled
             commanded = commanded.to(device) if commanded is not None else None
             if frozen:
@@ -562,8 +569,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                                                    joints_all[partners[:, None], span], cfg.mix, gen)
                 points = shifted_points(points, cfg, gen)
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
-                if targets_all is not None:
-                    joints = targets_all[sequences[:, None], span]
+                if window_targets is not None:
+                    joints = window_targets
                 x_joints = shifted_joints(noisy_joints(x_joints, cfg, gen), shift_mask, cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
@@ -576,8 +583,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             else:
                 images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
-                if targets_all is not None:
-                    joints = targets_all[sequences[:, None], span]
+                if window_targets is not None:
+                    joints = window_targets
                 x_images, x_joints = augment(images, x_joints, cfg, gen)
                 x_images, x_joints = x_images.to(device), shifted_joints(x_joints, shift_mask, cfg, gen).to(device)
                 images, joints = images[:, warm:].to(device), joints[:, warm:].to(device)
@@ -649,7 +656,7 @@ def _validation_losses(model: DPLModel, validation: Dataset, cfg: TrainConfig, r
         out = model(images, joints)
     with torch.no_grad():
         targets = validation.target_tensor().to(device)
-        labelled = ~targets[:, 1:].isnan().any(-1) if validation.targets is not None else None
+        labelled = labelled_steps(targets) if validation.targets is not None else None
         parts = sequence_losses(model, out, images, targets, labelled)
     return {"val_loss": weighted_loss(parts, cfg, ramp).item(), **{f"val_{k}": v.item() for k, v in parts.items()}}
 

@@ -7,8 +7,9 @@ each trial is aligned to its lesson by dynamic time warping over the normalised 
 phase of the task (how many times the hand has taken or let go of a cup: in the trial the simulator's grasp
 state, in the lesson its fingers' reading). The trial's step t is then taught the lesson's joints one step after
 the lesson step it aligns with (at the first of the trial's steps that align with it): a grasp that waits is
-taught to close, a hand that pressed to rise back, a second cup taken late to go to the second cup's place. Steps in a phase that the lesson never reaches are not taught
-(NaN targets). No demonstration is added: the labels are the lessons' own joints.
+taught to close, a hand that pressed to rise back, a second cup taken late to go to the second cup's place.
+Steps in a phase that the lesson never reaches are not taught (NaN targets). No demonstration is added: the
+labels are the lessons' own joints.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
-
-from .scene import TAUGHT
 
 
 def lesson_phases(fingers: np.ndarray) -> np.ndarray:
@@ -41,8 +40,8 @@ def align(trial: np.ndarray, lesson: np.ndarray, trial_phase: np.ndarray, lesson
 
     Dynamic time warping of `trial` (T, D) to `lesson` (S, D) (normalised joints) under the squared distance, steps
     matched only within the same phase, from both first steps to the trial's last matched step and whichever lesson
-    step fits it best, the later of equals (the trial may stop anywhere in the lesson). A trial step matched with several lesson steps
-    takes the last of them."""
+    step fits it best, the later of equals (the trial may stop anywhere in the lesson). A trial step matched with
+    several lesson steps takes the last of them."""
     usable = int(np.searchsorted(trial_phase, lesson_phase.max(), side="right"))
     index = np.full(len(trial), -1)
     if usable == 0:
@@ -120,7 +119,8 @@ def relabel(model_path: str | Path, lessons_path: str | Path, out: str | Path, c
             for n in (i for i, p in enumerate(positions) if p == position):
                 index = align(trial_normal, normal[n], phase, phases[n])
                 matched = index >= 0
-                error = float(np.mean(((trial_normal[matched] - normal[n][index[matched]]) ** 2).sum(-1))) if matched.any() else np.inf
+                error = (float(np.mean(((trial_normal[matched] - normal[n][index[matched]]) ** 2).sum(-1)))
+                         if matched.any() else np.inf)
                 fits.append((error, n, index))
             error, n, index = min(fits, key=lambda f: f[0])
             images.append(np.stack(trial.frames)[None])

@@ -655,8 +655,10 @@ def _validation_losses(model: DPLModel, validation: Dataset, cfg: TrainConfig, r
     with torch.no_grad(), torch.autocast(torch.device(device).type, dtype=torch.bfloat16, enabled=bf16_autocast(cfg, device)):
         out = model(images, joints)
     with torch.no_grad():
-        targets = validation.target_tensor().to(device)
-        labelled = labelled_steps(targets) if validation.targets is not None else None
+        targets, labelled = joints, None
+        if validation.targets is not None:
+            targets = validation.target_tensor().to(device)
+            labelled = labelled_steps(targets)
         parts = sequence_losses(model, out, images, targets, labelled)
     return {"val_loss": weighted_loss(parts, cfg, ramp).item(), **{f"val_{k}": v.item() for k, v in parts.items()}}
 

@@ -121,6 +121,11 @@ class Feedback:
         return command, attention
 
 
+def deployed(agent, config: EvalConfig):
+    """`agent` fed its joint input as `config` deploys it: blended with its own previous command (Feedback)."""
+    return Feedback(agent, config.feedback, config.feedback_joints) if config.feedback else agent
+
+
 def policy(path: str | Path, backend: str):
     if backend not in BACKENDS:
         raise ValueError(f"backend: {backend!r} is none of {BACKENDS}")
@@ -176,7 +181,7 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     backend_agent = policy(model_path, backend)
-    agent = Feedback(backend_agent, config.feedback, config.feedback_joints) if config.feedback else backend_agent
+    agent = deployed(backend_agent, config)
     task = StackingTask()
     results = {"model": agent.name, "artifact": str(model_path), "backend": backend, "speed": config.speed,
                "trials": config.trials, "steps": config.steps, "model_rate_hz": config.rate_hz * config.speed,

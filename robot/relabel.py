@@ -92,7 +92,7 @@ def relabel(model_path: str | Path, lessons_path: str | Path, out: str | Path, c
     """The lessons and the model's relabelled 1x trials at their positions, as one dataset at `out`."""
     from reference.data import Dataset, load_dataset, normalize_joints, save_dataset
 
-    from .evaluate import EvalConfig, Feedback, RustPolicy, run_trial
+    from .evaluate import EvalConfig, RustPolicy, deployed, run_trial
     from .task import StackingTask
 
     lessons = load_dataset(lessons_path)
@@ -102,10 +102,9 @@ def relabel(model_path: str | Path, lessons_path: str | Path, out: str | Path, c
     low, high = lessons.joint_bounds
     normal = normalize_joints(lessons.joints, lessons.joint_bounds)
     phases = [lesson_phases(j[:, -1]) for j in lessons.joints]
-    agent = RustPolicy(model_path)
-    agent = Feedback(agent, config.feedback) if config.feedback else agent
     eval_config = EvalConfig(speed=1.0, steps=lessons.shape[1], rate_hz=lessons.meta["rate_hz"], seed=config.seed,
                              feedback=config.feedback)
+    agent = deployed(RustPolicy(model_path), eval_config)
     images, joints, targets, record = [lessons.images], [lessons.joints], [lessons.joints], []
     task = StackingTask()
     jobs = [(p, k) for p in dict.fromkeys(positions) for k in range(config.trials)]

@@ -33,6 +33,7 @@ from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .durable import write_atomically
 from .model import DPLModel, SequenceOutput, eipl_init, joint_mask
+from .rebound import rebound
 
 CHECKPOINT_FORMAT = "hsarnn-checkpoint-1"
 
@@ -171,17 +172,20 @@ def borrow_vision(model: DPLModel, artifact_path: str | os.PathLike) -> str:
     return hashlib.sha256(Path(artifact_path).read_bytes()).hexdigest()
 
 
-def start_from(model: DPLModel, artifact_path: str | os.PathLike) -> str:
+def start_from(model: DPLModel, artifact_path: str | os.PathLike, joint_bounds: np.ndarray) -> str:
     """Copies every weight of the artifact into `model` (TrainConfig.init_from) and returns the artifact's SHA-256.
-    The artifact's model config must be the model's, but for the ST targets' width, which no weight depends on."""
+    The artifact's model config must be the model's, but for the ST targets' width, which no weight depends on.
+    Where the artifact's joint bounds are not the dataset's `joint_bounds`, its weights are re-expressed for the
+    dataset's (reference.rebound), so that the fine-tune starts from the same motion in joint units."""
     from .artifact import load_artifact
 
-    source = load_artifact(artifact_path).model
-    ours, theirs = dataclasses.asdict(model.config), dataclasses.asdict(source.config)
+    source = load_artifact(artifact_path)
+    ours, theirs = dataclasses.asdict(model.config), dataclasses.asdict(source.model.config)
     differ = sorted(k for k in ours if ours[k] != theirs.get(k) and k != "st_sigma")
     if differ:
         raise ValueError(f"TrainConfig.init_from: {artifact_path}: its model config differs in {differ}")
-    model.load_state_dict(source.state_dict())
+    model.load_state_dict(source.model.state_dict())
+    rebound(model, source.joint_bounds, joint_bounds)
     return hashlib.sha256(Path(artifact_path).read_bytes()).hexdigest()
 
 
@@ -470,7 +474,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         average = ckpt.get("ema")
     else:
         if cfg.init_from:
-            init_sha256 = start_from(model, cfg.init_from)
+            init_sha256 = start_from(model, cfg.init_from, dataset.joint_bounds)
         if cfg.vision_from:
             vision_sha256 = borrow_vision(model, cfg.vision_from)
     if rank == 0:

@@ -252,7 +252,8 @@ def _collect(args: argparse.Namespace) -> None:
 
     positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
     config = CollectConfig(positions, args.per_position, args.seed, args.jitter, args.image_noise)
-    teacher = TeacherConfig(steps=args.steps, aim_error=args.aim_error, blind=args.blind, tempo=args.tempo)
+    teacher = TeacherConfig(steps=args.steps, aim_error=args.aim_error, blind=args.blind, tempo=args.tempo,
+                            wrist_turn=args.wrist_turn)
     demos, seeds = collect(config, teacher)
     save_dataset(to_dataset(demos, seeds, config, teacher), args.out)
     gif = write_gif(demos[0], args.out / "demonstration.gif")
@@ -459,6 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "seeded U(1-T, 1+T), e.g. 0.2, the total kept: the phases do not keep time (default 0, equal shares)")
     p.add_argument("--blind", action="store_true", help="the teacher plans as if the stack stood at the taught "
                    "position, wherever --jitter put it: the lessons show the stalled grasps a replaying model meets")
+    p.add_argument("--wrist-turn", type=float, default=0.0, help="the hand turns about the vertical by 0, +W and -W rad "
+                   "for the first, second and third cup, e.g. 0.5, so that the pose tells which carry it is (default 0)")
     p.set_defaults(func=_collect)
 
     p = sub.add_parser("relabel", help="a model's own 1x trials at its lessons' positions, each step labelled with "

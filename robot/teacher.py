@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .ik import ArmIK
+from .ik import DOWN, ArmIK
 from .servo import ServoConfig, speed_limits
 from .task import Outcome, StackingTask
 
@@ -23,6 +23,10 @@ from .task import Outcome, StackingTask
 HOME = np.array([-0.0021, -0.6433, 0.0019, -2.6177, 0.0012, 1.9744, -0.7865, 0.04])
 OPEN = 0.04
 TEACHING_RATE_HZ = 10.0  # the rate of the demonstrations; a teacher run at k times this rate is k times faster
+# the turns of the first, second and third carry, in units of TeacherConfig.wrist_turn: the second and third, the
+# carries a model mixes up, turn the farthest apart
+WRIST_PATTERN = (0.0, 1.0, -1.0)
+MAX_WRIST_TURN = 1.0  # rad: past this a placed cup's neighbour stands in the far finger's way
 
 
 @dataclass(frozen=True)
@@ -45,10 +49,16 @@ class TeacherConfig:
     # rescaled to the same total): the phases of a lesson do not keep time, so a model taught several such lessons
     # must read from the scene, not from the clock, which cup comes next
     tempo: float = 0.0
+    # the hand turns about the vertical by WRIST_PATTERN * wrist_turn rad for the first, second and third cup (the cups
+    # are round, so any turn grasps): the arm's pose then tells which carry it is in, for longer than a model's
+    # memory lasts, where otherwise the second and third carries differ by 12 mm of stack height
+    wrist_turn: float = 0.0
 
     def __post_init__(self):
         if not 0.0 <= self.tempo < 1.0:
             raise ValueError(f"TeacherConfig.tempo: {self.tempo} is outside [0, 1)")
+        if not abs(self.wrist_turn) <= MAX_WRIST_TURN:
+            raise ValueError(f"TeacherConfig.wrist_turn: {self.wrist_turn} rad is outside [-{MAX_WRIST_TURN}, {MAX_WRIST_TURN}]")
 
 
 @dataclass(frozen=True)
@@ -57,15 +67,22 @@ class Keyframe:
     gripper: float
     hold: float = 0.0  # seconds to stay after arriving
     via: bool = False  # passed through without stopping (a point on a straight line)
+    yaw: float = 0.0  # hand turned about the vertical from pointing down with the fingers along X (rad)
+
+
+def turned(yaw: float) -> np.ndarray:
+    """The hand's rotation pointing down, turned by `yaw` rad about the world's vertical."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ DOWN
 
 
 def _straight(start: np.ndarray, end: np.ndarray, gripper: float, hold: float = 0.0, stop: bool = True,
-              step: float = 0.015) -> list[Keyframe]:
+              step: float = 0.015, yaw: float = 0.0) -> list[Keyframe]:
     """Keyframes every `step` metres from start (excluded) to end, so the joint-space path stays near the line;
     the arm passes through them, and stops at `end` (for `hold` seconds) or, without `stop`, goes on."""
     count = max(int(np.ceil(np.linalg.norm(end - start) / step)), 1)
-    return [Keyframe(start + (end - start) * k / count, gripper, hold if k == count else 0.0, via=k < count or not stop)
-            for k in range(1, count + 1)]
+    return [Keyframe(start + (end - start) * k / count, gripper, hold if k == count else 0.0, via=k < count or not stop,
+                     yaw=yaw) for k in range(1, count + 1)]
 
 
 def minimum_jerk(s: np.ndarray) -> np.ndarray:
@@ -87,11 +104,12 @@ class Teacher:
         self.ik = ArmIK()
         self.speed, self.acceleration = speed_limits(servo), np.array(servo.acceleration_limit)
 
-    def cup_keyframes(self, task: StackingTask, goal: np.ndarray, mouth: np.ndarray, aim: float = 0.0) -> list[Keyframe]:
-        """Take the cup whose mouth is at `mouth`, the hand `aim` m off its axis along X, and set it down with its
-        mouth at `goal`."""
+    def cup_keyframes(self, task: StackingTask, goal: np.ndarray, mouth: np.ndarray, aim: float = 0.0,
+                      yaw: float = 0.0) -> list[Keyframe]:
+        """Take the cup whose mouth is at `mouth`, the hand `aim` m off its axis along the fingers and turned `yaw`
+        rad about the vertical, and set it down with its mouth at `goal`."""
         cfg, cup = self.config, task.layout.cup
-        grasp = mouth + [aim, 0.0, cup.height - cfg.grasp_depth]
+        grasp = mouth + aim * turned(yaw)[:, 1] + [0.0, 0.0, cup.height - cfg.grasp_depth]  # column 1: the fingers' line
         closed = cup.radius_at(cup.height - cfg.grasp_depth) - cfg.squeeze
         above = grasp + [0.0, 0.0, 0.06]
         place = goal + [0.0, 0.0, cup.height - cfg.grasp_depth + 0.003]
@@ -100,12 +118,12 @@ class Teacher:
         lifted, over_goal = np.r_[grasp[:2], carry_height], np.r_[place[:2], carry_height]
         # the arm stops where the gripper acts and at the corners of the carry (a corner taken at speed needs
         # more acceleration than stopping there), and passes through the approach's start
-        return [Keyframe(above, OPEN, via=True), *_straight(above, grasp, OPEN, hold=cfg.settle_seconds),
-                Keyframe(grasp, closed, hold=cfg.gripper_seconds),
+        return [Keyframe(above, OPEN, via=True, yaw=yaw), *_straight(above, grasp, OPEN, hold=cfg.settle_seconds, yaw=yaw),
+                Keyframe(grasp, closed, hold=cfg.gripper_seconds, yaw=yaw),
                 # straight up first: a nested cup moved sideways drags the ones inside it along
-                *_straight(grasp, lifted, closed), *_straight(lifted, over_goal, closed),
-                *_straight(over_goal, place, closed, hold=cfg.settle_seconds),
-                Keyframe(place, OPEN, hold=cfg.gripper_seconds), *_straight(place, over_goal, OPEN)]
+                *_straight(grasp, lifted, closed, yaw=yaw), *_straight(lifted, over_goal, closed, yaw=yaw),
+                *_straight(over_goal, place, closed, hold=cfg.settle_seconds, yaw=yaw),
+                Keyframe(place, OPEN, hold=cfg.gripper_seconds, yaw=yaw), *_straight(place, over_goal, OPEN, yaw=yaw)]
 
     def run(self, task: StackingTask, position: str, image_noise: float = 0.0,
             rng: np.random.Generator | None = None) -> Demonstration:
@@ -130,7 +148,9 @@ class Teacher:
                 remaining = [i for i in range(task.cups) if i not in placed]
                 cup = max(remaining, key=lambda i: task.cup_pose(i)[0][2])  # the top of the stack
                 aim = (rng or np.random.default_rng()).uniform(-cfg.aim_error, cfg.aim_error) if cfg.aim_error else 0.0
-                frames, steps = self.cup_keyframes(task, goals[level], task.cup_pose(cup)[0] - unseen, aim), shares[level]
+                yaw = cfg.wrist_turn * WRIST_PATTERN[level % len(WRIST_PATTERN)]
+                frames = self.cup_keyframes(task, goals[level], task.cup_pose(cup)[0] - unseen, aim, yaw)
+                steps = shares[level]
                 placed.append(cup)
             else:
                 frames, steps = [], cfg.steps - len(commands)
@@ -162,7 +182,7 @@ class Teacher:
         cfg = self.config
         joints, seed = [start], start[:7]
         for frame in frames:
-            seed = self.ik.solve(frame.position, seed=seed)
+            seed = self.ik.solve(frame.position, turned(frame.yaw), seed=seed)
             joints.append(np.r_[seed, frame.gripper])
         if not frames:
             joints.append(HOME)

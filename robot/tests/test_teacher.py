@@ -155,6 +155,32 @@ def test_a_lesson_with_tempo_gives_each_cup_its_drawn_share_and_still_stacks(tas
         TeacherConfig(tempo=1.0)
 
 
+def test_a_lesson_with_a_wrist_turn_grasps_each_cup_turned_by_its_share_and_still_stacks(task, demo_c):
+    """TeacherConfig.wrist_turn: the hand takes the first, second and third cup turned by 0, +w and -w about the
+    vertical (the fingers' line measured by FK of the joints at each grasp), where the plain lesson's three grasps
+    all have the fingers along X; the turn is the last joint's (within 0.05 rad), so the second and third carries,
+    12 mm of stack apart in the plain lesson, are a whole radian apart in the pose. A turn past MAX_WRIST_TURN is
+    refused."""
+    from robot.ik import ArmIK
+    from robot.teacher import MAX_WRIST_TURN
+
+    fk = ArmIK().fk
+
+    def finger_yaws(demo) -> np.ndarray:
+        rotations = fk.forward(demo.joints[_closing_steps(demo) + 3], "tcp")[1]
+        return np.arctan2(rotations[:, 1, 1], rotations[:, 0, 1])  # column 1: the fingers' line
+
+    task.reset("C", HOME)
+    turned = Teacher(TeacherConfig(wrist_turn=0.5)).run(task, "C")
+    assert turned.outcome.success, turned.outcome.reason
+    np.testing.assert_allclose(finger_yaws(demo_c), 0.0, atol=0.01)
+    np.testing.assert_allclose(finger_yaws(turned), [0.0, 0.5, -0.5], atol=0.01)
+    last_joint = turned.joints[_closing_steps(turned) + 3, 6] - demo_c.joints[_closing_steps(demo_c) + 3, 6]
+    np.testing.assert_allclose(last_joint, [0.0, -0.5, 0.5], atol=0.05)
+    with pytest.raises(ValueError, match="wrist_turn"):
+        TeacherConfig(wrist_turn=MAX_WRIST_TURN + 0.1)
+
+
 def test_a_blind_teacher_grasps_where_the_taught_position_puts_the_cups_and_its_lesson_shows_the_stall(task, demo_c):
     """TeacherConfig.blind: with the stack moved 4 mm along the fingers (+X), the blind teacher's hand closes on the
     first cup where the nominal lesson's did (the taught plan, to well under the move), the seeing teacher's 4 mm

@@ -11,6 +11,7 @@ Run at 10k Hz for the same 400 steps, it does the task k times faster.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,7 @@ TEACHING_RATE_HZ = 10.0  # the rate of the demonstrations; a teacher run at k ti
 # the turns of the first, second and third carry, in units of TeacherConfig.wrist_turn: the second and third, the
 # carries a model mixes up, turn the farthest apart
 WRIST_PATTERN = (0.0, 1.0, -1.0)
-MAX_WRIST_TURN = 1.0  # rad: past this a placed cup's neighbour stands in the far finger's way
+MAX_WRIST_TURN = 1.0  # rad: the lessons were measured at 0.5 (every position, 1x and 3x); beyond 1, untried
 
 
 @dataclass(frozen=True)
@@ -77,12 +78,12 @@ def turned(yaw: float) -> np.ndarray:
 
 
 def _straight(start: np.ndarray, end: np.ndarray, gripper: float, hold: float = 0.0, stop: bool = True,
-              step: float = 0.015, yaw: float = 0.0) -> list[Keyframe]:
+              step: float = 0.015) -> list[Keyframe]:
     """Keyframes every `step` metres from start (excluded) to end, so the joint-space path stays near the line;
     the arm passes through them, and stops at `end` (for `hold` seconds) or, without `stop`, goes on."""
     count = max(int(np.ceil(np.linalg.norm(end - start) / step)), 1)
-    return [Keyframe(start + (end - start) * k / count, gripper, hold if k == count else 0.0, via=k < count or not stop,
-                     yaw=yaw) for k in range(1, count + 1)]
+    return [Keyframe(start + (end - start) * k / count, gripper, hold if k == count else 0.0, via=k < count or not stop)
+            for k in range(1, count + 1)]
 
 
 def minimum_jerk(s: np.ndarray) -> np.ndarray:
@@ -118,12 +119,13 @@ class Teacher:
         lifted, over_goal = np.r_[grasp[:2], carry_height], np.r_[place[:2], carry_height]
         # the arm stops where the gripper acts and at the corners of the carry (a corner taken at speed needs
         # more acceleration than stopping there), and passes through the approach's start
-        return [Keyframe(above, OPEN, via=True, yaw=yaw), *_straight(above, grasp, OPEN, hold=cfg.settle_seconds, yaw=yaw),
-                Keyframe(grasp, closed, hold=cfg.gripper_seconds, yaw=yaw),
-                # straight up first: a nested cup moved sideways drags the ones inside it along
-                *_straight(grasp, lifted, closed, yaw=yaw), *_straight(lifted, over_goal, closed, yaw=yaw),
-                *_straight(over_goal, place, closed, hold=cfg.settle_seconds, yaw=yaw),
-                Keyframe(place, OPEN, hold=cfg.gripper_seconds, yaw=yaw), *_straight(place, over_goal, OPEN, yaw=yaw)]
+        frames = [Keyframe(above, OPEN, via=True), *_straight(above, grasp, OPEN, hold=cfg.settle_seconds),
+                  Keyframe(grasp, closed, hold=cfg.gripper_seconds),
+                  # straight up first: a nested cup moved sideways drags the ones inside it along
+                  *_straight(grasp, lifted, closed), *_straight(lifted, over_goal, closed),
+                  *_straight(over_goal, place, closed, hold=cfg.settle_seconds),
+                  Keyframe(place, OPEN, hold=cfg.gripper_seconds), *_straight(place, over_goal, OPEN)]
+        return [dataclasses.replace(frame, yaw=yaw) for frame in frames]  # the whole carry keeps the hand's turn
 
     def run(self, task: StackingTask, position: str, image_noise: float = 0.0,
             rng: np.random.Generator | None = None) -> Demonstration:

@@ -253,7 +253,7 @@ def _collect(args: argparse.Namespace) -> None:
     positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
     config = CollectConfig(positions, args.per_position, args.seed, args.jitter, args.image_noise)
     teacher = TeacherConfig(steps=args.steps, aim_error=args.aim_error, blind=args.blind, tempo=args.tempo,
-                            wrist_turn=args.wrist_turn)
+                            wrist_turn=args.wrist_turn, gripper_step=args.gripper_step)
     demos, seeds = collect(config, teacher)
     save_dataset(to_dataset(demos, seeds, config, teacher), args.out)
     gif = write_gif(demos[0], args.out / "demonstration.gif")
@@ -462,6 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "position, wherever --jitter put it: the lessons show the stalled grasps a replaying model meets")
     p.add_argument("--wrist-turn", type=float, default=0.0, help="the hand turns about the vertical by 0, +W and -W rad "
                    "for the first, second and third cup, e.g. 0.5, so that the pose tells which carry it is (default 0)")
+    p.add_argument("--gripper-step", action="store_true", help="the fingers are commanded to their new opening at "
+                   "once and move at the hand's speed, as a gripper's button does (default: the arm's smooth time law)")
     p.set_defaults(func=_collect)
 
     p = sub.add_parser("relabel", help="a model's own 1x trials at its lessons' positions, each step labelled with "

@@ -54,6 +54,10 @@ class TeacherConfig:
     # are round, so any turn grasps): the arm's pose then tells which carry it is in, for longer than a model's
     # memory lasts, where otherwise the second and third carries differ by 12 mm of stack height
     wrist_turn: float = 0.0
+    # the fingers are commanded to their new opening at once, as a gripper's button does, and move at the hand's speed
+    # (5 mm per step at 1x), the moves' timing unchanged; otherwise they follow the move's minimum-jerk time law, whose
+    # first step (0.1 mm at 1x) is far inside an ST target's width: an ST model cannot start it in closed loop
+    gripper_step: bool = False
 
     def __post_init__(self):
         if not 0.0 <= self.tempo < 1.0:
@@ -207,6 +211,8 @@ class Teacher:
             seg = min(int(np.searchsorted(ends, time - 1e-9)), len(paths) - 1)
             s = minimum_jerk(np.clip((time - (ends[seg] - moving[seg] - holds[seg])) / moving[seg], 0.0, 1.0))
             out[k] = _along(paths[seg], s)
+            if cfg.gripper_step:
+                out[k, 7] = paths[seg][-1, 7]
         return out
 
     def fastest(self, path: np.ndarray) -> float:

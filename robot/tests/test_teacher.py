@@ -181,6 +181,25 @@ def test_a_lesson_with_a_wrist_turn_grasps_each_cup_turned_by_its_share_and_stil
         TeacherConfig(wrist_turn=MAX_WRIST_TURN + 0.1)
 
 
+
+def test_a_lesson_with_gripper_steps_commands_each_opening_at_once_on_the_same_clock_and_still_stacks(task, demo_c):
+    """TeacherConfig.gripper_step: each finger command goes from open to closed (and back) in one step, where the
+    plain lesson ramps it over the move's minimum-jerk time law; the grasps start at the plain lesson's steps (the
+    timing is unchanged), and the fingers' first measured step is then the hand's speed over one period (5 mm at
+    1x, ServoConfig.gripper_speed), where the plain lesson's is under a millimetre."""
+    task.reset("C", HOME)
+    stepped = Teacher(TeacherConfig(gripper_step=True)).run(task, "C")
+    assert stepped.outcome.success, stepped.outcome.reason
+    np.testing.assert_array_equal(_closing_steps(stepped), _closing_steps(demo_c))
+    changes = np.flatnonzero(np.diff(stepped.commands[:, 7]))
+    assert len(changes) == 6  # three closes and three opens, each a single step
+    ramp = np.flatnonzero(np.diff(demo_c.commands[:, 7]))
+    assert len(ramp) > 6 * 3  # the plain lesson's ramps take several steps each
+    first_step_mm = lambda demo: np.abs(demo.joints[_closing_steps(demo) + 1, 7] - demo.joints[_closing_steps(demo), 7]) * 1e3
+    speed_mm = ServoConfig().gripper_speed * 1e3 / 10.0
+    np.testing.assert_allclose(first_step_mm(stepped), speed_mm, rtol=0.15)
+    assert first_step_mm(demo_c).max() < 1.0
+
 def test_a_blind_teacher_grasps_where_the_taught_position_puts_the_cups_and_its_lesson_shows_the_stall(task, demo_c):
     """TeacherConfig.blind: with the stack moved 4 mm along the fingers (+X), the blind teacher's hand closes on the
     first cup where the nominal lesson's did (the taught plan, to well under the move), the seeing teacher's 4 mm

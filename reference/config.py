@@ -184,6 +184,12 @@ class TrainConfig:
     # What it sees and its points are, since the scene stands still too (0: none, as EIPL).
     hold: float = 0.0
     hold_steps: int = 20
+    # Weight of the joint loss where a joint's target moves more than reference.train.ACTION_CHANGE of its range in
+    # one step: only fingers commanded at once move that fast (hsarnn collect --gripper-step). An ST model unsure
+    # of the step at which to act puts a share of its mass on acting at each of several steps; under the argmax it
+    # then never acts (it stands at the grasp for good). Weighted W times, acting a step early costs less than
+    # waiting, and the mass at the lesson's step grows (1: none, as EIPL).
+    action_weight: float = 1.0
     # While frozen, the share of windows that are a mix of two lessons: lambda * this lesson + (1 - lambda) * another,
     # lambda uniform in [0, 1], for the cached points and the joints alike (inputs and targets), so that the core
     # is shown what lies between its lessons; the other lesson is one of its nearest in joint space
@@ -249,6 +255,8 @@ class TrainConfig:
         if not 0.0 <= self.hold <= 1.0 or self.hold_steps < 1:
             raise ValueError(f"TrainConfig.hold: {self.hold} is not a share in [0, 1], or hold_steps "
                              f"{self.hold_steps} is not positive")
+        if self.action_weight <= 0:
+            raise ValueError(f"TrainConfig.action_weight: {self.action_weight} is not positive")
         if self.finger_stall < 0:
             raise ValueError(f"TrainConfig.finger_stall: {self.finger_stall} is negative")
         if not 0.0 <= self.ema < 1.0:

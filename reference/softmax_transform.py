@@ -46,8 +46,8 @@ class SoftmaxTransform(nn.Module):
         """(..., D) -> (..., D, bins) target distributions."""
         return torch.softmax(self.target_logits(values), dim=-1)
 
-    def loss(self, logits: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
-        """Mean over joints of KL(target || softmax(logits)).
+    def loss(self, logits: torch.Tensor, values: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
+        """Mean over joints of KL(target || softmax(logits)), each term times `weight` (..., D) when given.
 
         With t the target and z the logits, KL = sum_b t_b (log t_b - z_b) + logsumexp(z): the target's terms are
         taken over the `band` bins around each value (outside it t is below 1e-14 of its peak, and the band's target
@@ -61,7 +61,7 @@ class SoftmaxTransform(nn.Module):
             log_target = torch.log_softmax(self.target_logits(values, self.centres(values, index)), dim=-1)
             target = log_target.exp()
         kl = (target * (log_target - logits.gather(-1, index))).sum(-1) + torch.logsumexp(logits, dim=-1)
-        return kl.mean()
+        return kl.mean() if weight is None else (weight * kl).mean()
 
     def decode(self, logits: torch.Tensor, mode: str = "argmax") -> torch.Tensor:
         """(..., D, bins) -> (..., D): the argmax bin's centre (the paper's rule) or the expectation."""

@@ -106,31 +106,50 @@ def labelled_steps(targets: torch.Tensor) -> torch.Tensor:
     return ~targets[:, 1:].isnan().any(-1)
 
 
+# of a joint's range in one step: the fingers commanded at once move 0.4 of theirs, the lessons' arm at most 0.07
+ACTION_CHANGE = 0.1
+
+
+def action_weights(joints: torch.Tensor, weight: float) -> torch.Tensor | None:
+    """(B, T - 1, D) joint-loss weights of the targets joints[:, 1:] (B, T, D): `weight` where a joint moves more than
+    ACTION_CHANGE from the step before (TrainConfig.action_weight), 1 elsewhere; None when `weight` is 1."""
+    if weight == 1.0:
+        return None
+    moved = (joints[:, 1:] - joints[:, :-1]).abs() > ACTION_CHANGE
+    return 1.0 + (weight - 1.0) * moved.to(joints.dtype)
+
+
 def sequence_losses(model: DPLModel, out: SequenceOutput, images: torch.Tensor, joints: torch.Tensor,
-                    commanded: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                    commanded: torch.Tensor | None = None, action_weight: float = 1.0) -> dict[str, torch.Tensor]:
     """Output t predicts time t + 1: compare outputs [:-1] with clean targets [1:] (the image only at the output's
-    `image_steps`, which never include the last step; the joints only at `commanded`, as in core_losses)."""
+    `image_steps`, which never include the last step; the joints only at `commanded` and weighted, as in
+    core_losses)."""
     if out.image_steps is None:
         image = F.mse_loss(out.images[:, :-1].float(), images[:, 1:])
     else:
         image = F.mse_loss(out.images.float(), images[:, out.image_steps + 1])
-    return {"image_loss": image, **core_losses(model, out.joint_out, out.dec_points, out.enc_points, joints, commanded)}
+    return {"image_loss": image, **core_losses(model, out.joint_out, out.dec_points, out.enc_points, joints, commanded,
+                                               action_weight)}
 
 
 def core_losses(model: DPLModel, joint_out: torch.Tensor, dec_points: torch.Tensor, enc_points: torch.Tensor,
-                joints: torch.Tensor, commanded: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+                joints: torch.Tensor, commanded: torch.Tensor | None = None,
+                action_weight: float = 1.0) -> dict[str, torch.Tensor]:
     """The joint loss (MSE, or the ST KL) and the point loss of the core's outputs t against targets t + 1; the
     joint loss only at the output steps where `commanded` (B, T - 1) is true (None: all), the steps of a window's
-    pause (TrainConfig.hold) left out."""
-    out, target = joint_out[:, :-1], joints[:, 1:]
+    pause (TrainConfig.hold) left out, and weighted by action_weights (a mean of weighted terms)."""
+    out, target, weight = joint_out[:, :-1], joints[:, 1:], action_weights(joints, action_weight)
     if commanded is not None:
         out, target = out[commanded], target[commanded]
+        weight = weight[commanded] if weight is not None else None
     if not len(target):  # a batch with no taught step (all of a relabelled rollout's steps unlabelled) adds nothing
         joint = out.sum() * 0.0
     elif model.softmax_transform is not None:
-        joint = model.softmax_transform.loss(out, target)
-    else:
+        joint = model.softmax_transform.loss(out, target, weight)
+    elif weight is None:
         joint = F.mse_loss(out.float(), target)
+    else:
+        joint = (weight * (out.float() - target) ** 2).mean()
     point = F.mse_loss(dec_points[:, :-1].float(), enc_points[:, 1:].float())
     return {"joint_loss": joint, "point_loss": point}
 
@@ -583,7 +602,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                         state = model.run_core(points[:, :warm], x_joints[:, :warm], heads=False)[2]
                 joint_out, dec_points, _ = model.run_core(points[:, warm:], x_joints[:, warm:], state, feedback)
                 parts = {"image_loss": torch.zeros(()),
-                         **core_losses(model, joint_out, dec_points, points[:, warm:], joints, commanded)}
+                         **core_losses(model, joint_out, dec_points, points[:, warm:], joints, commanded,
+                                       cfg.action_weight)}
             else:
                 images, joints = images_all[sequences[:, None], span], joints_all[sequences[:, None], span]
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
@@ -603,7 +623,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                             state = model.warm_state(x_images[:, :warm], x_joints[:, :warm])
                     out = train_model(x_images[:, warm:], x_joints[:, warm:], state=state, image_steps=image_steps,
                                       feedback=feedback)
-                parts = sequence_losses(model, out, images, joints, commanded)
+                parts = sequence_losses(model, out, images, joints, commanded, cfg.action_weight)
             frames += len(batch) * length
             loss = weighted_loss(parts, cfg, ramp)
             optimizer.zero_grad(set_to_none=True)

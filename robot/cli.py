@@ -41,7 +41,7 @@ def _train(args: argparse.Namespace) -> None:
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
                  point_loss_weight=args.point_loss_weight, joint_shift=args.joint_shift, finger_stall=args.finger_stall,
-                 hold=args.hold, hold_steps=args.hold_steps,
+                 hold=args.hold, hold_steps=args.hold_steps, action_weight=args.action_weight,
                  joint_shift_joints=None if args.shift_joints is None else _named_joints(args.shift_joints, "--shift-joints"),
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
@@ -252,8 +252,10 @@ def _collect(args: argparse.Namespace) -> None:
 
     positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
     config = CollectConfig(positions, args.per_position, args.seed, args.jitter, args.image_noise)
+    pauses = {name: value for name, value in (("settle_seconds", args.settle), ("gripper_seconds", args.gripper_pause))
+              if value is not None}
     teacher = TeacherConfig(steps=args.steps, aim_error=args.aim_error, blind=args.blind, tempo=args.tempo,
-                            wrist_turn=args.wrist_turn, gripper_step=args.gripper_step)
+                            wrist_turn=args.wrist_turn, gripper_step=args.gripper_step, **pauses)
     demos, seeds = collect(config, teacher)
     save_dataset(to_dataset(demos, seeds, config, teacher), args.out)
     gif = write_gif(demos[0], args.out / "demonstration.gif")
@@ -363,6 +365,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "U(1, --hold-steps) more times and the joint loss skips the repeats (their commands are not taught), so "
                    "that the model keys which cup comes next to what it did, not to the clock (0: none, the default)")
     p.add_argument("--hold-steps", type=int, help="the longest pause of --hold, in steps (default 20)")
+    p.add_argument("--action-weight", type=float, help="weight of the joint loss where a joint's target moves more "
+                   "than a tenth of its range in one step (fingers commanded at once, hsarnn collect --gripper-step), "
+                   "so that an ST model unsure when to act acts rather than waits (1: none, the default)")
     p.add_argument("--shift-joints", metavar="I,J,...", help="the joints --joint-shift moves (default: all)")
     p.add_argument("--point-loss-weight", type=float, help="weight of the attention points' prediction loss (default "
                    "0.1, as EIPL; the joint loss weighs 1)")
@@ -464,6 +469,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "for the first, second and third cup, e.g. 0.5, so that the pose tells which carry it is (default 0)")
     p.add_argument("--gripper-step", action="store_true", help="the fingers are commanded to their new opening at "
                    "once and move at the hand's speed, as a gripper's button does (default: the arm's smooth time law)")
+    p.add_argument("--settle", type=float, help="pause (s, at the teaching rate) at a grasp or place pose before "
+                   "the fingers move (default: TeacherConfig's 0.3)")
+    p.add_argument("--gripper-pause", type=float, help="pause (s) after the fingers have moved, before the arm "
+                   "does (default: TeacherConfig's 0.5)")
     p.set_defaults(func=_collect)
 
     p = sub.add_parser("relabel", help="a model's own 1x trials at its lessons' positions, each step labelled with "

@@ -652,3 +652,37 @@ def test_targets_replace_the_next_joints_and_untaught_steps_teach_nothing(tiny_d
     with pytest.raises(ValueError, match="targets.npy"):
         train(_config("sarnn"), dataclasses.replace(tiny_data, targets=other), tmp_path / "stall",
               TrainConfig(**{**cfg.__dict__, "finger_stall": 0.1}), progress=False)
+
+
+@pytest.mark.parametrize("name", ["sarnn", "sarnnst"])
+def test_action_weight_weighs_the_steps_where_a_joint_jumps_and_no_other(name):
+    """TrainConfig.action_weight: the joint loss term of a target that moved more than ACTION_CHANGE from the step
+    before counts W times (the MSE by hand; the ST KL against the same KL summed by hand term by term), a target
+    that moved less counts once, and W = 1 is the unweighted loss."""
+    from reference.model import DPLModel
+    from reference.train import ACTION_CHANGE, action_weights, core_losses
+
+    torch.manual_seed(0)
+    model = DPLModel(_config(name))
+    joints = torch.full((1, 6, 8), 0.5)
+    joints[0, 3:, 7] = 0.5 - 0.4  # the fingers commanded at once: one step of 0.4 of their range
+    joints[0, 2:, 0] = 0.5 + ACTION_CHANGE / 2  # an arm joint's step under the threshold
+    weights = action_weights(joints, 5.0)
+    expected = torch.ones(1, 5, 8)
+    expected[0, 2, 7] = 5.0  # target index 3 moved from index 2
+    torch.testing.assert_close(weights, expected)
+    assert action_weights(joints, 1.0) is None
+    head = 2000 if name.endswith("st") else None
+    joint_out = torch.randn(1, 6, 8, head) if head else torch.rand(1, 6, 8)
+    points = torch.rand(1, 6, 10)
+    weighted = core_losses(model, joint_out, points, points, joints, action_weight=5.0)["joint_loss"]
+    plain = core_losses(model, joint_out, points, points, joints)["joint_loss"]
+    if head:
+        terms = torch.stack([model.softmax_transform.loss(joint_out[:, t:t + 1, j:j + 1], joints[:, t + 1:t + 2, j:j + 1])
+                             for t in range(5) for j in range(8)]).reshape(5, 8)
+    else:
+        terms = ((joint_out[0, :-1] - joints[0, 1:]) ** 2)
+    torch.testing.assert_close(plain, terms.mean())
+    torch.testing.assert_close(weighted, (terms * expected[0]).mean())
+    with pytest.raises(ValueError, match="action_weight"):
+        TrainConfig(action_weight=0.0)

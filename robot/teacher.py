@@ -56,7 +56,7 @@ class TeacherConfig:
     wrist_turn: float = 0.0
     # the fingers are commanded to their new opening at once, as a gripper's button does, and move at the hand's speed
     # (5 mm per step at 1x), the moves' timing unchanged; otherwise they follow the move's minimum-jerk time law, whose
-    # first step (0.1 mm at 1x) is far inside an ST target's width: an ST model cannot start it in closed loop
+    # first step (0.13 mm at 1x, 0.011 of the range) is about one ST target width: starting barely differs from staying
     gripper_step: bool = False
 
     def __post_init__(self):

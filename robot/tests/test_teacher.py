@@ -200,6 +200,23 @@ def test_a_lesson_with_gripper_steps_commands_each_opening_at_once_on_the_same_c
     np.testing.assert_allclose(first_step_mm(stepped), speed_mm, rtol=0.15)
     assert first_step_mm(demo_c).max() < 1.0
 
+
+def test_hsarnn_collect_passes_the_gripper_step_and_the_pauses_to_the_teacher_and_records_them(tmp_path):
+    """`hsarnn collect --gripper-step --settle 0 --gripper-pause 0`: dataset.json names the three, and the lesson
+    shows them: the fingers' reading falls by the hand's 5 mm in the step after the arm's last motion."""
+    import json
+
+    from robot.cli import main
+
+    assert main(["collect", "--out", str(tmp_path), "--positions", "C", "--gripper-step", "--settle", "0",
+                 "--gripper-pause", "0"]) == 0
+    meta = json.loads((tmp_path / "dataset.json").read_text())
+    assert (meta["gripper_step"], meta["settle_s"], meta["gripper_pause_s"]) == (True, 0.0, 0.0)
+    joints = load_dataset(tmp_path).joints[0]
+    first = int(np.flatnonzero(np.diff(joints[:, 7]) < -0.004)[0])  # the first closing step (5 mm a step)
+    arm_moves = np.abs(np.diff(joints[:, :7], axis=0)).max(axis=1)
+    assert arm_moves[first - 2] > 1e-3  # the arm was still arriving two steps before: no settle
+
 def test_a_blind_teacher_grasps_where_the_taught_position_puts_the_cups_and_its_lesson_shows_the_stall(task, demo_c):
     """TeacherConfig.blind: with the stack moved 4 mm along the fingers (+X), the blind teacher's hand closes on the
     first cup where the nominal lesson's did (the taught plan, to well under the move), the seeing teacher's 4 mm

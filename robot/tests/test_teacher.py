@@ -181,7 +181,6 @@ def test_a_lesson_with_a_wrist_turn_grasps_each_cup_turned_by_its_share_and_stil
         TeacherConfig(wrist_turn=MAX_WRIST_TURN + 0.1)
 
 
-
 def test_a_lesson_with_gripper_steps_commands_each_opening_at_once_on_the_same_clock_and_still_stacks(task, demo_c):
     """TeacherConfig.gripper_step: each finger command goes from open to closed (and back) in one step, where the
     plain lesson ramps it over the move's minimum-jerk time law; the grasps start at the plain lesson's steps (the
@@ -203,7 +202,8 @@ def test_a_lesson_with_gripper_steps_commands_each_opening_at_once_on_the_same_c
 
 def test_hsarnn_collect_passes_the_gripper_step_and_the_pauses_to_the_teacher_and_records_them(tmp_path):
     """`hsarnn collect --gripper-step --settle 0 --gripper-pause 0`: dataset.json names the three, and the lesson
-    shows them: the fingers' reading falls by the hand's 5 mm in the step after the arm's last motion."""
+    shows them: the fingers' reading falls by the hand's 5 mm in one step, with the arm still arriving two steps
+    before (with the default settle it stands still there)."""
     import json
 
     from robot.cli import main
@@ -216,6 +216,7 @@ def test_hsarnn_collect_passes_the_gripper_step_and_the_pauses_to_the_teacher_an
     first = int(np.flatnonzero(np.diff(joints[:, 7]) < -0.004)[0])  # the first closing step (5 mm a step)
     arm_moves = np.abs(np.diff(joints[:, :7], axis=0)).max(axis=1)
     assert arm_moves[first - 2] > 1e-3  # the arm was still arriving two steps before: no settle
+
 
 def test_a_blind_teacher_grasps_where_the_taught_position_puts_the_cups_and_its_lesson_shows_the_stall(task, demo_c):
     """TeacherConfig.blind: with the stack moved 4 mm along the fingers (+X), the blind teacher's hand closes on the

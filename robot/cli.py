@@ -255,7 +255,8 @@ def _collect(args: argparse.Namespace) -> None:
     pauses = {name: value for name, value in (("settle_seconds", args.settle), ("gripper_seconds", args.gripper_pause))
               if value is not None}
     teacher = TeacherConfig(steps=args.steps, aim_error=args.aim_error, blind=args.blind, tempo=args.tempo,
-                            wrist_turn=args.wrist_turn, gripper_step=args.gripper_step, **pauses)
+                            wrist_turn=args.wrist_turn, gripper_step=args.gripper_step, close_lift=args.close_lift,
+                            **pauses)
     demos, seeds = collect(config, teacher)
     save_dataset(to_dataset(demos, seeds, config, teacher), args.out)
     gif = write_gif(demos[0], args.out / "demonstration.gif")
@@ -473,6 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "the fingers move (default: TeacherConfig's 0.3)")
     p.add_argument("--gripper-pause", type=float, help="pause (s) after the fingers have moved, before the arm "
                    "does (default: TeacherConfig's 0.5)")
+    p.add_argument("--close-lift", type=float, default=0.0, help="the hand rises this far (m) while the fingers "
+                   "close on a cup instead of standing still, e.g. 0.005, at most half the grasp depth (default 0)")
     p.set_defaults(func=_collect)
 
     p = sub.add_parser("relabel", help="a model's own 1x trials at its lessons' positions, each step labelled with "

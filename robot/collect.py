@@ -68,7 +68,7 @@ def to_dataset(demos: list[Demonstration], seeds: list[int], config: CollectConf
             "joint_names": list(arm_joint_names()), "jitter_m": config.jitter, "aim_error_m": teacher.aim_error,
             "blind_teacher": teacher.blind, "tempo": teacher.tempo, "wrist_turn_rad": teacher.wrist_turn,
             "gripper_step": teacher.gripper_step, "settle_s": teacher.settle_seconds,
-            "gripper_pause_s": teacher.gripper_seconds,
+            "gripper_pause_s": teacher.gripper_seconds, "close_lift_m": teacher.close_lift,
             "image_noise": config.image_noise,
             "servo": servo.to_dict(),  # the arm the demonstrations were recorded on (robot.servo)
             "provenance": f"robot.collect (scripted teacher in MuJoCo), seed {config.seed}"}

@@ -58,12 +58,20 @@ class TeacherConfig:
     # (5 mm per step at 1x), the moves' timing unchanged; otherwise they follow the move's minimum-jerk time law, whose
     # first step (0.13 mm at 1x, 0.011 of the range) is about one ST target width: starting barely differs from staying
     gripper_step: bool = False
+    # the hand rises this far (m) while the fingers close on a cup, instead of standing still: a model whose hand
+    # still sinks a millimetre after the fingers take the cup wedges it into the one nested below (the eighth
+    # sitting's press); taught to rise there, its error is about a rising target. Below grasp_depth, so the fingers
+    # stay on the wall whenever they take it
+    close_lift: float = 0.0
 
     def __post_init__(self):
         if not 0.0 <= self.tempo < 1.0:
             raise ValueError(f"TeacherConfig.tempo: {self.tempo} is outside [0, 1)")
         if not abs(self.wrist_turn) <= MAX_WRIST_TURN:
             raise ValueError(f"TeacherConfig.wrist_turn: {self.wrist_turn} rad is outside [-{MAX_WRIST_TURN}, {MAX_WRIST_TURN}]")
+        if not 0.0 <= self.close_lift <= self.grasp_depth / 2:
+            raise ValueError(f"TeacherConfig.close_lift: {self.close_lift} m is outside [0, grasp_depth / 2 = "
+                             f"{self.grasp_depth / 2}]")
 
 
 @dataclass(frozen=True)
@@ -117,6 +125,7 @@ class Teacher:
         grasp = mouth + aim * turned(yaw)[:, 1] + [0.0, 0.0, cup.height - cfg.grasp_depth]  # column 1: the fingers' line
         closed = cup.radius_at(cup.height - cfg.grasp_depth) - cfg.squeeze
         above = grasp + [0.0, 0.0, 0.06]
+        taken = grasp + [0.0, 0.0, cfg.close_lift]  # where the hand is once the fingers have closed
         place = goal + [0.0, 0.0, cup.height - cfg.grasp_depth + 0.003]
         # carried with its mouth above every cup still standing, nested or placed
         carry_height = max(grasp[2], place[2]) + cup.height + cfg.clearance
@@ -124,9 +133,9 @@ class Teacher:
         # the arm stops where the gripper acts and at the corners of the carry (a corner taken at speed needs
         # more acceleration than stopping there), and passes through the approach's start
         frames = [Keyframe(above, OPEN, via=True), *_straight(above, grasp, OPEN, hold=cfg.settle_seconds),
-                  Keyframe(grasp, closed, hold=cfg.gripper_seconds),
+                  Keyframe(taken, closed, hold=cfg.gripper_seconds),
                   # straight up first: a nested cup moved sideways drags the ones inside it along
-                  *_straight(grasp, lifted, closed), *_straight(lifted, over_goal, closed),
+                  *_straight(taken, lifted, closed), *_straight(lifted, over_goal, closed),
                   *_straight(over_goal, place, closed, hold=cfg.settle_seconds),
                   Keyframe(place, OPEN, hold=cfg.gripper_seconds), *_straight(place, over_goal, OPEN)]
         return [dataclasses.replace(frame, yaw=yaw) for frame in frames]  # the whole carry keeps the hand's turn

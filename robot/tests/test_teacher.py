@@ -200,8 +200,34 @@ def test_a_lesson_with_gripper_steps_commands_each_opening_at_once_on_the_same_c
     assert first_step_mm(demo_c).max() < 1.0
 
 
+def test_a_lesson_with_a_close_lift_rises_while_the_fingers_close_and_still_stacks(task, demo_c):
+    """TeacherConfig.close_lift: from the step the fingers are told to close, the commanded hand rises without a dip (by
+    0.5 mm within four steps, measured 0.7 to 1.5, where the plain lesson stands still to 0.05 mm) and stops once it
+    is close_lift higher, before the lift goes on; a close_lift over half the grasp depth is refused."""
+    from robot.ik import ArmIK
+
+    fk = ArmIK().fk
+    lift = 0.005
+    task.reset("C", HOME)
+    lifted = Teacher(TeacherConfig(gripper_step=True, settle_seconds=0.0, gripper_seconds=0.0, close_lift=lift)).run(task, "C")
+    assert lifted.outcome.success, lifted.outcome.reason
+
+    def rise_mm(demo) -> np.ndarray:  # commanded hand height from the step before each close, over 16 steps
+        z = fk.forward(demo.commands, "tcp")[0][:, 2]
+        return np.array([z[c - 1:c + 15] - z[c - 1] for c in _closing_steps(demo)]) * 1e3
+
+    for rise in rise_mm(lifted):
+        low = int(np.argmin(rise[:3]))  # the descent's last tenth of a millimetre may come with the close
+        assert rise[low] > -0.15 and rise[4] - rise[low] > 0.5 and np.diff(rise[low:]).min() > -1e-6
+        stop = int(np.argmin(np.diff(rise)[3:])) + 3  # the slowest step after the start: the creep's end
+        assert abs(rise[stop] - rise[low] - lift * 1e3) < 0.3 and np.diff(rise)[stop] < 0.3
+    assert np.abs(rise_mm(demo_c)[:, :5]).max() < 0.05
+    with pytest.raises(ValueError, match="close_lift"):
+        TeacherConfig(close_lift=TeacherConfig().grasp_depth / 2 + 1e-3)
+
+
 def test_hsarnn_collect_passes_the_gripper_step_and_the_pauses_to_the_teacher_and_records_them(tmp_path):
-    """`hsarnn collect --gripper-step --settle 0 --gripper-pause 0`: dataset.json names the three, and the lesson
+    """`hsarnn collect --gripper-step --settle 0 --gripper-pause 0 --close-lift 0.005`: dataset.json names the four, and the lesson
     shows them: the fingers' reading falls by the hand's 5 mm in one step, with the arm still arriving two steps
     before (with the default settle it stands still there)."""
     import json
@@ -209,9 +235,9 @@ def test_hsarnn_collect_passes_the_gripper_step_and_the_pauses_to_the_teacher_an
     from robot.cli import main
 
     assert main(["collect", "--out", str(tmp_path), "--positions", "C", "--gripper-step", "--settle", "0",
-                 "--gripper-pause", "0"]) == 0
+                 "--gripper-pause", "0", "--close-lift", "0.005"]) == 0
     meta = json.loads((tmp_path / "dataset.json").read_text())
-    assert (meta["gripper_step"], meta["settle_s"], meta["gripper_pause_s"]) == (True, 0.0, 0.0)
+    assert (meta["gripper_step"], meta["settle_s"], meta["gripper_pause_s"], meta["close_lift_m"]) == (True, 0.0, 0.0, 0.005)
     joints = load_dataset(tmp_path).joints[0]
     first = int(np.flatnonzero(np.diff(joints[:, 7]) < -0.004)[0])  # the first closing step (5 mm a step)
     arm_moves = np.abs(np.diff(joints[:, :7], axis=0)).max(axis=1)

@@ -128,6 +128,21 @@ def shifted_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator)
     return points + cfg.point_shift * torch.randn((points.shape[0], 1, points.shape[2]), generator=gen)
 
 
+def glitched_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """(B, T, 2k) attention points as the core reads them: each point (its x and y together) of each step is, with
+    probability `cfg.point_glitch`, the same point at a uniformly drawn step of its window, as a keypoint whose
+    softmax ties between two places of the scene jumps to where it sits at another time. Inputs only: the point
+    targets stay the lesson's."""
+    if not cfg.point_glitch:
+        return points
+    b, t, c = points.shape
+    pairs = points.reshape(b, t, c // 2, 2)
+    hit = torch.rand((b, t, c // 2), generator=gen) < cfg.point_glitch
+    source = torch.randint(t, (b, t, c // 2), generator=gen)
+    elsewhen = torch.gather(pairs, 1, source[..., None].expand(b, t, c // 2, 2))
+    return torch.where(hit[..., None], elsewhen, pairs).reshape(b, t, c)
+
+
 def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor,
                   partner_joints: torch.Tensor, share: float, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, T, 2k) points and (B, T, D) joints of B windows, each with probability `share` replaced by

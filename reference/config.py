@@ -162,6 +162,10 @@ class TrainConfig:
     # with the joints left as they are, so that the core learns to repeat its lesson when the cups are a few
     # millimetres from where it was taught (0: no shift, as EIPL).
     point_shift: float = 0.0
+    # While frozen, each attention point the core reads is, with this probability per step, the same point at
+    # another step of its window (targets unchanged): a point whose softmax ties between two places (the fingers
+    # at C, nineteenth sitting) jumps between them from step to step, and the MSE cores answer each jump (0: none).
+    point_glitch: float = 0.0
     # Each window's (or sequence's) joint input at the `joint_shift_joints` (empty: all) moved by a constant
     # N(0, joint_shift) per joint ([0, 1] scale), over the i.i.d. noise, targets clean: a reading that is off by
     # the same amount for a while, as the fingers' opening on a held cup is (the cup's radius plus the hand's
@@ -250,6 +254,8 @@ class TrainConfig:
                              "(vision_from or freeze_vision_after)")
         if self.point_shift < 0:
             raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
+        if not 0.0 <= self.point_glitch <= 1.0:
+            raise ValueError(f"TrainConfig.point_glitch: {self.point_glitch} is not a probability in [0, 1]")
         if self.joint_shift < 0:
             raise ValueError(f"TrainConfig.joint_shift: {self.joint_shift} is negative")
         if not 0.0 <= self.hold <= 1.0 or self.hold_steps < 1:

@@ -9,8 +9,8 @@ import pytest
 import torch
 from torch import nn
 
-from reference.augment import (augment, grayscale, held_reading, mixed_lessons, random_erasing, shift_hue,
-                               shifted_joints, shifted_points, stalled_fingers)
+from reference.augment import (augment, glitched_points, grayscale, held_reading, mixed_lessons, random_erasing,
+                               shift_hue, shifted_joints, shifted_points, stalled_fingers)
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init, joint_mask
 from reference.train import load_checkpoint, train
@@ -143,6 +143,26 @@ def test_point_shift_moves_each_windows_points_by_one_draw_per_coordinate():
     before = gen.get_state()
     assert torch.equal(shifted_points(points, TrainConfig(), gen), points)
     assert torch.equal(gen.get_state(), before)
+
+
+def test_point_glitch_takes_a_share_of_the_points_from_another_step_of_the_same_window():
+    points = torch.rand(32, 50, 10)
+    gen = torch.Generator().manual_seed(0)
+    read = glitched_points(points, TrainConfig(point_glitch=0.2), gen)
+    pairs, read_pairs = points.reshape(32, 50, 5, 2), read.reshape(32, 50, 5, 2)
+    changed = (read_pairs != pairs).any(-1)
+    assert torch.equal(changed, (read_pairs != pairs).all(-1))  # x and y jump together
+    # 8,000 draws at 0.2, of which 1 in 50 lands on its own step and changes nothing
+    assert changed.float().mean().item() == pytest.approx(0.2 * 49 / 50, abs=0.015)
+    # every changed point is that point at some step of its own window
+    b, t, k = torch.nonzero(changed, as_tuple=True)
+    same_point = (pairs[b, :, k] == read_pairs[b, t, k][:, None]).all(-1)
+    assert same_point.any(1).all()
+    before = gen.get_state()
+    assert torch.equal(glitched_points(points, TrainConfig(), gen), points)
+    assert torch.equal(gen.get_state(), before)
+    with pytest.raises(ValueError, match="point_glitch"):
+        TrainConfig(point_glitch=1.5)
 
 
 def test_joint_shift_moves_only_the_named_joints_by_one_draw_per_window():

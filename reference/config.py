@@ -163,7 +163,7 @@ class TrainConfig:
     # millimetres from where it was taught (0: no shift, as EIPL).
     point_shift: float = 0.0
     # While frozen, each attention point the core reads is, with this probability per step, the same point at
-    # another step of its window (targets unchanged): a point whose softmax ties between two places (the fingers
+    # another step of its window (targets unchanged): a point whose softmax ties between two places (as one does
     # at C, nineteenth sitting) jumps between them from step to step, and the MSE cores answer each jump (0: none).
     point_glitch: float = 0.0
     # Each window's (or sequence's) joint input at the `joint_shift_joints` (empty: all) moved by a constant

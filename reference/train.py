@@ -28,8 +28,8 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from .augment import (augment, glitched_points, held_reading, mixed_lessons, noisy_joints, shifted_joints, shifted_points,
-                      stalled_fingers)
+from .augment import (augment, glitched_points, held_reading, mixed_lessons, noisy_joints, shifted_joints,
+                      shifted_points, stalled_fingers)
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .durable import write_atomically

@@ -60,8 +60,8 @@ class TeacherConfig:
     gripper_step: bool = False
     # the hand rises this far (m) while the fingers close on a cup, instead of standing still: a model whose hand
     # still sinks a millimetre after the fingers take the cup wedges it into the one nested below (the eighth
-    # sitting's press); taught to rise there, its error is about a rising target. Below grasp_depth, so the fingers
-    # stay on the wall whenever they take it
+    # sitting's press); taught to rise there, its error is about a rising target. At most half the grasp depth, so that
+    # the fingers stay on the wall whenever they take it
     close_lift: float = 0.0
 
     def __post_init__(self):

@@ -201,15 +201,16 @@ def test_a_lesson_with_gripper_steps_commands_each_opening_at_once_on_the_same_c
 
 
 def test_a_lesson_with_a_close_lift_rises_while_the_fingers_close_and_still_stacks(task, demo_c):
-    """TeacherConfig.close_lift: from the step the fingers are told to close, the commanded hand rises without a dip (by
-    0.5 mm within four steps, measured 0.7 to 1.5, where the plain lesson stands still to 0.05 mm) and stops once it
-    is close_lift higher, before the lift goes on; a close_lift over half the grasp depth is refused."""
+    """TeacherConfig.close_lift: from the step the fingers are told to close, the commanded hand rises without a dip
+    (by 0.5 mm within four steps, measured 0.7 to 1.5, where the plain lesson stands still to 0.05 mm) and stops once
+    it is close_lift higher, before the lift goes on; a close_lift over half the grasp depth is refused."""
     from robot.ik import ArmIK
 
     fk = ArmIK().fk
     lift = 0.005
     task.reset("C", HOME)
-    lifted = Teacher(TeacherConfig(gripper_step=True, settle_seconds=0.0, gripper_seconds=0.0, close_lift=lift)).run(task, "C")
+    config = TeacherConfig(gripper_step=True, settle_seconds=0.0, gripper_seconds=0.0, close_lift=lift)
+    lifted = Teacher(config).run(task, "C")
     assert lifted.outcome.success, lifted.outcome.reason
 
     def rise_mm(demo) -> np.ndarray:  # commanded hand height from the step before each close, over 16 steps
@@ -227,9 +228,9 @@ def test_a_lesson_with_a_close_lift_rises_while_the_fingers_close_and_still_stac
 
 
 def test_hsarnn_collect_passes_the_gripper_step_and_the_pauses_to_the_teacher_and_records_them(tmp_path):
-    """`hsarnn collect --gripper-step --settle 0 --gripper-pause 0 --close-lift 0.005`: dataset.json names the four, and the lesson
-    shows them: the fingers' reading falls by the hand's 5 mm in one step, with the arm still arriving two steps
-    before (with the default settle it stands still there)."""
+    """`hsarnn collect --gripper-step --settle 0 --gripper-pause 0 --close-lift 0.005`: dataset.json names the four,
+    and the lesson shows the first three: the fingers' reading falls by the hand's 5 mm in one step, with the arm
+    still arriving two steps before (with the default settle it stands still there)."""
     import json
 
     from robot.cli import main
@@ -237,7 +238,8 @@ def test_hsarnn_collect_passes_the_gripper_step_and_the_pauses_to_the_teacher_an
     assert main(["collect", "--out", str(tmp_path), "--positions", "C", "--gripper-step", "--settle", "0",
                  "--gripper-pause", "0", "--close-lift", "0.005"]) == 0
     meta = json.loads((tmp_path / "dataset.json").read_text())
-    assert (meta["gripper_step"], meta["settle_s"], meta["gripper_pause_s"], meta["close_lift_m"]) == (True, 0.0, 0.0, 0.005)
+    recorded = meta["gripper_step"], meta["settle_s"], meta["gripper_pause_s"], meta["close_lift_m"]
+    assert recorded == (True, 0.0, 0.0, 0.005)
     joints = load_dataset(tmp_path).joints[0]
     first = int(np.flatnonzero(np.diff(joints[:, 7]) < -0.004)[0])  # the first closing step (5 mm a step)
     arm_moves = np.abs(np.diff(joints[:, :7], axis=0)).max(axis=1)

@@ -143,6 +143,18 @@ def glitched_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator
     return torch.where(hit[..., None], elsewhen, pairs).reshape(b, t, c)
 
 
+def dropped_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """(B, T, 2k) attention points as the core reads them: each point (its x and y together) of each window is, with
+    probability `cfg.point_drop`, uniform noise on [0, 1] drawn afresh at every step, a point that says nothing.
+    Inputs only: the point targets stay the lesson's."""
+    if not cfg.point_drop:
+        return points
+    b, t, c = points.shape
+    hit = (torch.rand((b, 1, c // 2, 1), generator=gen) < cfg.point_drop).expand(b, t, c // 2, 2)
+    noise = torch.rand((b, t, c // 2, 2), generator=gen, dtype=points.dtype)
+    return torch.where(hit, noise, points.reshape(b, t, c // 2, 2)).reshape(b, t, c)
+
+
 def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor,
                   partner_joints: torch.Tensor, share: float, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, T, 2k) points and (B, T, D) joints of B windows, each with probability `share` replaced by

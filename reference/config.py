@@ -166,6 +166,11 @@ class TrainConfig:
     # another step of its window (targets unchanged): a point whose softmax ties between two places (as one does
     # at C, nineteenth sitting) jumps between them from step to step, and the MSE cores answer each jump (0: none).
     point_glitch: float = 0.0
+    # While frozen, each attention point the core reads is, with this probability per window, replaced by uniform
+    # noise on [0, 1] at every step of the window (targets unchanged), so that the core cannot lean on any one point:
+    # at C two of the borrowed vision's points sit on bare table and jump about, and pinned they mend HSARNN there
+    # (twentieth sitting) (0: none).
+    point_drop: float = 0.0
     # Each window's (or sequence's) joint input at the `joint_shift_joints` (empty: all) moved by a constant
     # N(0, joint_shift) per joint ([0, 1] scale), over the i.i.d. noise, targets clean: a reading that is off by
     # the same amount for a while, as the fingers' opening on a held cup is (the cup's radius plus the hand's
@@ -256,6 +261,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
         if not 0.0 <= self.point_glitch <= 1.0:
             raise ValueError(f"TrainConfig.point_glitch: {self.point_glitch} is not a probability in [0, 1]")
+        if not 0.0 <= self.point_drop <= 1.0:
+            raise ValueError(f"TrainConfig.point_drop: {self.point_drop} is not a probability in [0, 1]")
         if self.joint_shift < 0:
             raise ValueError(f"TrainConfig.joint_shift: {self.joint_shift} is negative")
         if not 0.0 <= self.hold <= 1.0 or self.hold_steps < 1:

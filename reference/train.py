@@ -28,8 +28,8 @@ import torch.distributed as dist
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from .augment import (augment, glitched_points, held_reading, mixed_lessons, noisy_joints, shifted_joints,
-                      shifted_points, stalled_fingers)
+from .augment import (augment, dropped_points, glitched_points, held_reading, mixed_lessons, noisy_joints,
+                      shifted_joints, shifted_points, stalled_fingers)
 from .config import ModelConfig, TrainConfig
 from .data import Dataset, load_dataset
 from .durable import write_atomically
@@ -596,7 +596,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 if window_targets is not None:
                     joints = window_targets
                 x_joints = shifted_joints(noisy_joints(x_joints, cfg, gen), shift_mask, cfg, gen).to(device)
-                x_points = glitched_points(points, cfg, gen).to(device)
+                x_points = dropped_points(glitched_points(points, cfg, gen), cfg, gen).to(device)
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
                 if warm:

@@ -9,8 +9,8 @@ import pytest
 import torch
 from torch import nn
 
-from reference.augment import (augment, glitched_points, grayscale, held_reading, mixed_lessons, random_erasing,
-                               shift_hue, shifted_joints, shifted_points, stalled_fingers)
+from reference.augment import (augment, dropped_points, glitched_points, grayscale, held_reading, mixed_lessons,
+                               random_erasing, shift_hue, shifted_joints, shifted_points, stalled_fingers)
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init, joint_mask
 from reference.train import load_checkpoint, train
@@ -163,6 +163,25 @@ def test_point_glitch_takes_a_share_of_the_points_from_another_step_of_the_same_
     assert torch.equal(gen.get_state(), before)
     with pytest.raises(ValueError, match="point_glitch"):
         TrainConfig(point_glitch=1.5)
+
+
+def test_point_drop_makes_a_share_of_the_points_noise_for_a_whole_window():
+    points = torch.full((400, 50, 10), 2.0)  # outside [0, 1], so that every replaced coordinate shows
+    gen = torch.Generator().manual_seed(0)
+    read = dropped_points(points, TrainConfig(point_drop=0.2), gen)
+    pairs = read.reshape(400, 50, 5, 2)
+    dropped = pairs < 1.5
+    assert torch.equal(dropped, dropped[:, :1, :, :1].expand_as(dropped))  # x and y, every step of the window
+    assert dropped[:, 0, :, 0].float().mean().item() == pytest.approx(0.2, abs=0.02)  # 2,000 draws
+    noise = pairs[dropped]
+    assert noise.min().item() >= 0.0 and noise.max().item() <= 1.0
+    assert noise.std().item() == pytest.approx(12 ** -0.5, rel=0.05)  # uniform on [0, 1], drawn per step
+    assert torch.equal(read[~dropped.reshape(400, 50, 10)], points[~dropped.reshape(400, 50, 10)])
+    before = gen.get_state()
+    assert torch.equal(dropped_points(points, TrainConfig(), gen), points)
+    assert torch.equal(gen.get_state(), before)
+    with pytest.raises(ValueError, match="point_drop"):
+        TrainConfig(point_drop=-0.1)
 
 
 def test_joint_shift_moves_only_the_named_joints_by_one_draw_per_window():

@@ -171,6 +171,11 @@ class TrainConfig:
     # at C two of the borrowed vision's points sit on bare table and jump about, and pinned they mend HSARNN there
     # (twentieth sitting) (0: none).
     point_drop: float = 0.0
+    # While frozen, the core does not read these attention points (indices): their input weights are set to zero,
+    # what they contributed on average over the lessons folded into the bias, and they read zero in training, so
+    # that the core learns from the others and the closed loop cannot move it through them. At C two of the
+    # borrowed vision's points idle on bare table and jump between two places there (twentieth sitting).
+    ignored_points: tuple[int, ...] = ()
     # Each window's (or sequence's) joint input at the `joint_shift_joints` (empty: all) moved by a constant
     # N(0, joint_shift) per joint ([0, 1] scale), over the i.i.d. noise, targets clean: a reading that is off by
     # the same amount for a while, as the fingers' opening on a held cup is (the cup's radius plus the hand's
@@ -249,6 +254,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.init: unknown initialisation {self.init!r}")
         object.__setattr__(self, "feedback_joints", tuple(int(i) for i in self.feedback_joints))  # JSON gives lists
         object.__setattr__(self, "joint_shift_joints", tuple(int(i) for i in self.joint_shift_joints))
+        object.__setattr__(self, "ignored_points", tuple(int(i) for i in self.ignored_points))
         if not 0.0 <= self.feedback <= 1.0 or self.feedback_ramp_epochs < 0 or self.feedback_start < 0 \
                 or any(i < 0 for i in self.feedback_joints):
             raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp or start)")
@@ -261,6 +267,11 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
         if not 0.0 <= self.point_glitch <= 1.0:
             raise ValueError(f"TrainConfig.point_glitch: {self.point_glitch} is not a probability in [0, 1]")
+        if self.ignored_points and not (self.vision_from or self.freeze_vision_after):
+            raise ValueError("TrainConfig.ignored_points: the points read zero in the cached inputs, so it needs a "
+                             "frozen vision (vision_from or freeze_vision_after)")
+        if any(i < 0 for i in self.ignored_points):
+            raise ValueError(f"TrainConfig.ignored_points: {self.ignored_points} holds a negative index")
         if not 0.0 <= self.point_drop <= 1.0:
             raise ValueError(f"TrainConfig.point_drop: {self.point_drop} is not a probability in [0, 1]")
         if self.joint_shift < 0:

@@ -20,6 +20,11 @@ class LSTMCore(nn.Module):
         self.state_sizes = (hidden_dim, hidden_dim)  # (h, c)
         self.points_features = self.joints_features = hidden_dim
 
+    @property
+    def points_reader(self) -> nn.LSTMCell:
+        """The cell whose first inputs are the points."""
+        return self.lstm
+
     def forward(self, points: torch.Tensor, joints: torch.Tensor, state: State) -> tuple[torch.Tensor, torch.Tensor, State]:
         h, c = self.lstm(torch.cat([points, joints], dim=-1), state)
         return h, h, (h, c)
@@ -55,6 +60,11 @@ class HierarchicalCore(nn.Module):
         self.to_joints_state = nn.Linear(union_dim, modality_dim)
         self.state_sizes = (modality_dim, modality_dim, modality_dim, modality_dim, union_dim, union_dim)
         self.points_features = self.joints_features = modality_dim
+
+    @property
+    def points_reader(self) -> nn.LSTMCell:
+        """The cell whose inputs are the points."""
+        return self.points_lstm
 
     def forward(self, points: torch.Tensor, joints: torch.Tensor, state: State) -> tuple[torch.Tensor, torch.Tensor, State]:
         fk, ck, fa, ca, hu, cu = state

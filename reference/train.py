@@ -170,6 +170,26 @@ def point_cache(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, cfg
     return torch.stack(copies)
 
 
+def ignore_points(model: DPLModel, optimizer: torch.optim.Adam, cache: torch.Tensor,
+                  points: tuple[int, ...]) -> torch.Tensor:
+    """TrainConfig.ignored_points: the core's input weights from those attention points set to zero, their mean
+    contribution over the cached copies folded into the input bias, and their Adam moments cleared (a run frozen
+    late has them), so that reading zero they stay zero; returns the columns of the core's point input they take.
+    A second call changes nothing (the weights are zero), so a resumed run folds nothing twice."""
+    columns = torch.tensor([c for p in points for c in (2 * p, 2 * p + 1)], dtype=torch.long)
+    if not points:
+        return columns
+    reader = model.core.points_reader
+    with torch.no_grad():
+        mean = cache.flatten(0, 2).mean(0).to(reader.weight_ih.dtype)
+        reader.bias_ih += reader.weight_ih[:, columns] @ mean[columns]
+        reader.weight_ih[:, columns] = 0.0
+        for moment in optimizer.state.get(reader.weight_ih, {}).values():
+            if moment.shape == reader.weight_ih.shape:
+                moment[:, columns] = 0.0
+    return columns
+
+
 VISION_PARTS = ("pos_encoder.", "im_encoder.", "decoder_image.")
 
 
@@ -441,6 +461,9 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     n, steps, d = dataset.shape
     fed = joint_mask(cfg.feedback_joints or None, d, "TrainConfig.feedback_joints: joint")  # () feeds back all
     shift_mask = joint_mask(cfg.joint_shift_joints or None, d, "TrainConfig.joint_shift_joints: joint")  # (): all
+    if any(i >= model_config.k_points for i in cfg.ignored_points):
+        raise ValueError(f"TrainConfig.ignored_points: {cfg.ignored_points} names a point past the model's "
+                         f"{model_config.k_points}")
     for name, part in (("dataset", dataset), ("validation data", validation)):
         if part is None:
             continue
@@ -572,6 +595,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         frozen = bool(cfg.vision_from) or 0 < cfg.freeze_vision_after <= epoch
         if frozen and cache is None:
             cache = point_cache(model, images_all, joints_all, cfg, device)
+            ignored = ignore_points(model, optimizer, cache, cfg.ignored_points).to(device)
         frames = 0
         for batch in batches:
             warm = min(min(start for _, start in batch), cfg.burn_in)
@@ -597,6 +621,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                     joints = window_targets
                 x_joints = shifted_joints(noisy_joints(x_joints, cfg, gen), shift_mask, cfg, gen).to(device)
                 x_points = dropped_points(glitched_points(points, cfg, gen), cfg, gen).to(device)
+                x_points = x_points.index_fill(-1, ignored, 0.0) if len(ignored) else x_points
                 points, joints = points.to(device), joints[:, warm:].to(device)
                 state = None
                 if warm:

@@ -42,6 +42,7 @@ def _train(args: argparse.Namespace) -> None:
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
                  point_glitch=args.point_glitch, point_drop=args.point_drop, point_loss_weight=args.point_loss_weight,
                  joint_shift=args.joint_shift,
+                 ignored_points=None if args.ignore_points is None else _indices(args.ignore_points),
                  finger_stall=args.finger_stall,
                  hold=args.hold, hold_steps=args.hold_steps, action_weight=args.action_weight,
                  joint_shift_joints=None if args.shift_joints is None else _named_joints(args.shift_joints, "--shift-joints"),
@@ -360,6 +361,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--point-drop", type=float, help="while the vision is frozen, each attention point the core reads "
                    "is with this probability per window uniform noise on [0, 1] at every step, the targets unchanged "
                    "(0: none, the default)")
+    p.add_argument("--ignore-points", help="while the vision is frozen, attention points (indices, e.g. 2,4) that the "
+                   "core does not read: their input weights zeroed, their mean over the lessons folded into the bias")
     p.add_argument("--mix", type=float, help="while the vision is frozen, the share of windows that mix two lessons, "
                    "lambda * one + (1 - lambda) * one of its nearest with lambda ~ U(0, 1), points and joints alike, to "
                    "show the core what lies between its taught positions (0: none, the default; the lessons must "

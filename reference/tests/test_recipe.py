@@ -13,7 +13,7 @@ from reference.augment import (augment, dropped_points, glitched_points, graysca
                                random_erasing, shift_hue, shifted_joints, shifted_points, stalled_fingers)
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init, joint_mask
-from reference.train import load_checkpoint, train
+from reference.train import ignore_points, load_checkpoint, train
 
 NONE = dict(erasing_p=0.0, brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0, image_noise_std=0.0, joint_noise_std=0.0)
 
@@ -182,6 +182,41 @@ def test_point_drop_makes_a_share_of_the_points_noise_for_a_whole_window():
     assert torch.equal(gen.get_state(), before)
     with pytest.raises(ValueError, match="point_drop"):
         TrainConfig(point_drop=-0.1)
+
+
+@pytest.mark.parametrize("name", ["sarnn", "hsarnn"])
+def test_ignored_points_no_longer_move_the_core(name):
+    torch.manual_seed(0)
+    model = DPLModel(named_config(name))
+    dims = 2 * model.config.k_points
+    cache, joints = torch.rand(3, 2, 20, dims), torch.rand(2, 20, model.config.joint_dim)
+    points = torch.rand(2, 20, dims)
+    at_mean = points.clone()
+    at_mean[..., [4, 5, 8, 9]] = cache.flatten(0, 2).mean(0)[[4, 5, 8, 9]]
+    with torch.no_grad():
+        before = model.run_core(at_mean, joints)[0]
+        columns = ignore_points(model, torch.optim.Adam(model.parameters()), cache, (2, 4))
+        assert columns.tolist() == [4, 5, 8, 9]
+        # whatever the ignored points read, the core answers as it did with them at their mean
+        torch.testing.assert_close(model.run_core(points, joints)[0], before, atol=1e-6, rtol=0)
+        torch.testing.assert_close(model.run_core(points.index_fill(-1, columns, 0.0), joints)[0], before,
+                                   atol=1e-6, rtol=0)
+    bias = model.core.points_reader.bias_ih.clone()
+    ignore_points(model, torch.optim.Adam(model.parameters()), cache, (2, 4))
+    assert torch.equal(model.core.points_reader.bias_ih, bias)  # a resumed run folds nothing twice
+
+
+def test_ignored_points_stay_unread_through_training_frozen_late(tiny_data, tmp_path):
+    cfg = TrainConfig(epochs=3, batch_size=2, checkpoint_every=1, freeze_vision_after=1, cache_copies=2,
+                      ignored_points=(1,))
+    train(named_config("hsarnn", image_size=(24, 24)), tiny_data, tmp_path, cfg, progress=False)
+    weights = load_checkpoint(tmp_path)["model"]["core.points_lstm.weight_ih"]
+    assert not weights[:, 2:4].any() and weights[:, :2].abs().min() > 0  # Adam's moments from epoch 0 cleared too
+    with pytest.raises(ValueError, match="ignored_points"):
+        TrainConfig(ignored_points=(1,))  # needs a frozen vision
+    with pytest.raises(ValueError, match="ignored_points"):
+        train(named_config("hsarnn", image_size=(24, 24)), tiny_data, tmp_path / "past",
+              TrainConfig(epochs=1, freeze_vision_after=1, ignored_points=(5,)), progress=False)
 
 
 def test_joint_shift_moves_only_the_named_joints_by_one_draw_per_window():

@@ -170,20 +170,26 @@ def point_cache(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, cfg
     return torch.stack(copies)
 
 
-def ignore_points(model: DPLModel, optimizer: torch.optim.Adam, cache: torch.Tensor,
-                  points: tuple[int, ...]) -> torch.Tensor:
+def ignore_points(model: DPLModel, optimizer: torch.optim.Adam, cache: torch.Tensor, points: tuple[int, ...],
+                  average: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
     """TrainConfig.ignored_points: the core's input weights from those attention points set to zero, their mean
-    contribution over the cached copies folded into the input bias, and their Adam moments cleared (a run frozen
-    late has them), so that reading zero they stay zero; returns the columns of the core's point input they take.
-    A second call changes nothing (the weights are zero), so a resumed run folds nothing twice."""
+    contribution over the cached copies folded into the input bias (in the weights' moving average too, where the
+    run keeps one), and their Adam moments cleared (a run frozen late has them), so that reading zero they stay
+    zero; returns the columns of the core's point input they take. A second call changes nothing (the weights are
+    zero), so a resumed run folds nothing twice."""
     columns = torch.tensor([c for p in points for c in (2 * p, 2 * p + 1)], dtype=torch.long)
     if not points:
         return columns
     reader = model.core.points_reader
+    names = {id(value): name for name, value in model.state_dict(keep_vars=True).items()}
+    pairs = [(reader.weight_ih, reader.bias_ih)]
+    if average is not None:
+        pairs.append((average[names[id(reader.weight_ih)]], average[names[id(reader.bias_ih)]]))
     with torch.no_grad():
         mean = cache.flatten(0, 2).mean(0).to(reader.weight_ih.dtype)
-        reader.bias_ih += reader.weight_ih[:, columns] @ mean[columns]
-        reader.weight_ih[:, columns] = 0.0
+        for weight, bias in pairs:
+            bias += weight[:, columns] @ mean[columns]
+            weight[:, columns] = 0.0
         for moment in optimizer.state.get(reader.weight_ih, {}).values():
             if moment.shape == reader.weight_ih.shape:
                 moment[:, columns] = 0.0
@@ -595,7 +601,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         frozen = bool(cfg.vision_from) or 0 < cfg.freeze_vision_after <= epoch
         if frozen and cache is None:
             cache = point_cache(model, images_all, joints_all, cfg, device)
-            ignored = ignore_points(model, optimizer, cache, cfg.ignored_points).to(device)
+            ignored = ignore_points(model, optimizer, cache, cfg.ignored_points, average).to(device)
         frames = 0
         for batch in batches:
             warm = min(min(start for _, start in batch), cfg.burn_in)

@@ -208,10 +208,12 @@ def test_ignored_points_no_longer_move_the_core(name):
 
 def test_ignored_points_stay_unread_through_training_frozen_late(tiny_data, tmp_path):
     cfg = TrainConfig(epochs=3, batch_size=2, checkpoint_every=1, freeze_vision_after=1, cache_copies=2,
-                      ignored_points=(1,))
+                      ignored_points=(1,), ema=0.9)
     train(named_config("hsarnn", image_size=(24, 24)), tiny_data, tmp_path, cfg, progress=False)
-    weights = load_checkpoint(tmp_path)["model"]["core.points_lstm.weight_ih"]
-    assert not weights[:, 2:4].any() and weights[:, :2].abs().min() > 0  # Adam's moments from epoch 0 cleared too
+    ckpt = load_checkpoint(tmp_path)
+    for weights in (ckpt["model"]["core.points_lstm.weight_ih"], ckpt["ema"]["core.points_lstm.weight_ih"]):
+        # Adam's moments from epoch 0 cleared too, and the moving average (the exported weights) folded alike
+        assert not weights[:, 2:4].any() and weights[:, :2].abs().min() > 0
     with pytest.raises(ValueError, match="ignored_points"):
         TrainConfig(ignored_points=(1,))  # needs a frozen vision
     with pytest.raises(ValueError, match="ignored_points"):

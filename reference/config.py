@@ -267,13 +267,13 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.point_shift: {self.point_shift} is negative")
         if not 0.0 <= self.point_glitch <= 1.0:
             raise ValueError(f"TrainConfig.point_glitch: {self.point_glitch} is not a probability in [0, 1]")
+        if not 0.0 <= self.point_drop <= 1.0:
+            raise ValueError(f"TrainConfig.point_drop: {self.point_drop} is not a probability in [0, 1]")
         if self.ignored_points and not (self.vision_from or self.freeze_vision_after):
             raise ValueError("TrainConfig.ignored_points: the points read zero in the cached inputs, so it needs a "
                              "frozen vision (vision_from or freeze_vision_after)")
         if any(i < 0 for i in self.ignored_points):
             raise ValueError(f"TrainConfig.ignored_points: {self.ignored_points} holds a negative index")
-        if not 0.0 <= self.point_drop <= 1.0:
-            raise ValueError(f"TrainConfig.point_drop: {self.point_drop} is not a probability in [0, 1]")
         if self.joint_shift < 0:
             raise ValueError(f"TrainConfig.joint_shift: {self.joint_shift} is negative")
         if not 0.0 <= self.hold <= 1.0 or self.hold_steps < 1:

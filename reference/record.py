@@ -66,9 +66,12 @@ def training_record(run_dir: str | os.PathLike) -> dict:
 WEIGHTS = ("best", "latest", "checkpoint")
 
 
-def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "best") -> tuple[Path, Path]:
+def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "best",
+         feedback: float | None = None) -> tuple[Path, Path]:
     """A run's weights -> OUT.safetensors, and its record -> OUT.json. `weights`: "best" (the best closed-loop
-    check's, RUN_DIR/best.safetensors), "latest" (the last check's) or "checkpoint" (the last checkpoint's)."""
+    check's, RUN_DIR/best.safetensors), "latest" (the last check's) or "checkpoint" (the last checkpoint's).
+    The record's "deploy" is the joint-input blend the model is to be run with (`hsarnn eval --feedback`):
+    `feedback`, or by default the share of its own predictions it was trained on, at the joints it was fed."""
     from .train import load_checkpoint
 
     if weights not in WEIGHTS:
@@ -76,6 +79,11 @@ def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "bes
     root, out = Path(run_dir), Path(out)
     ckpt = load_checkpoint(root / "checkpoint")
     record = training_record(root)
+    train_config = record["train_config"]
+    share = train_config.get("feedback", 0.0) if feedback is None else feedback
+    if not 0.0 <= share <= 1.0:
+        raise ValueError(f"feedback: {share} is not in [0, 1]")
+    record["deploy"] = {"feedback": share, "feedback_joints": list(train_config.get("feedback_joints") or []) or None}
     record["weights"] = weights
     record["weights_epoch"] = {"best": (ckpt.get("best") or {}).get("epoch"), "checkpoint": ckpt["epoch"],
                                "latest": max((c["epoch"] for c in record["closed_loop_checks"]), default=None)}[weights]

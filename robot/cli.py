@@ -72,7 +72,7 @@ def _train(args: argparse.Namespace) -> None:
 def _ship(args: argparse.Namespace) -> None:
     from reference.record import ship
 
-    for path in ship(args.run_dir, args.out, args.weights):
+    for path in ship(args.run_dir, args.out, args.weights, args.feedback):
         print(f"wrote {path}")
 
 
@@ -91,10 +91,9 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
             out = Path(tmp) / f"{speed:g}x"
             command = [sys.executable, "-m", "robot.cli", "eval", "--model", str(artifact), "--speed", f"{speed:g}",
                        "--positions", positions, "--trials", str(trials), "--seed", str(seed), "--out", str(out)]
-            if feedback:
-                command += ["--feedback", repr(feedback)]
-                if feedback_joints:  # TrainConfig's () and None both mean every joint, eval's default
-                    command += ["--feedback-joints", ",".join(str(j) for j in feedback_joints)]
+            command += ["--feedback", repr(feedback)]  # explicit: never a record's that may lie beside the artifact
+            if feedback and feedback_joints:  # TrainConfig's () and None both mean every joint, eval's default
+                command += ["--feedback-joints", ",".join(str(j) for j in feedback_joints)]
             done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
             if done.returncode != 0:
                 raise RuntimeError(f"closed-loop check at {speed:g}x failed: {done.stderr.strip()[-2000:]}")
@@ -278,12 +277,20 @@ def _relabel(args: argparse.Namespace) -> None:
 
 
 def _eval(args: argparse.Namespace) -> None:
-    from .evaluate import EvalConfig, evaluate
+    from .evaluate import EvalConfig, evaluate, recorded_blend
 
     positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
     joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
+    feedback = args.feedback
+    if feedback is None:
+        feedback, recorded_joints = recorded_blend(args.model)
+        joints = recorded_joints if args.feedback_joints is None else joints
+        if feedback:
+            print(f"hsarnn eval: note: the joint input blends in {feedback:g} of the model's previous command, as its "
+                  f"record {args.model.with_suffix('.json')} deploys it (--feedback 0 for measured joints only)",
+                  file=sys.stderr)
     config = EvalConfig(speed=args.speed, positions=positions, trials=args.trials, steps=args.steps, seed=args.seed,
-                        feedback=args.feedback, feedback_joints=joints)
+                        feedback=feedback, feedback_joints=joints)
     result = evaluate(args.model, args.backend, args.out, config)
     print((args.out / "table.md").read_text(), end="")
     print(f"step latency ({args.backend}): p50 {result['latency_ms']['p50']:.3f} ms, p99 {result['latency_ms']['p99']:.3f} ms; "
@@ -415,6 +422,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="e.g. models/sarnn (writes .safetensors and .json)")
     p.add_argument("--weights", default="best", choices=("best", "latest", "checkpoint"),
                    help="the best closed-loop check's, the last check's, or the last checkpoint's")
+    p.add_argument("--feedback", type=float, help="the joint-input blend to deploy it with, recorded in OUT.json for "
+                   "`hsarnn eval` and `sweep` (default: the share of its own predictions it was trained on, --feedback)")
     p.set_defaults(func=_ship)
 
     p = sub.add_parser("export", help="write the single-file .safetensors artifact of a checkpoint")
@@ -508,8 +517,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=10)
     p.add_argument("--steps", type=int, default=400, help="model steps per trial")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--feedback", type=float, default=0.0, help="share of the model's previous command in its joint "
-                   "input, the rest measured (0: measured only, the default; EIPL's test.py --input_param is 1 minus it)")
+    p.add_argument("--feedback", type=float, help="share of the model's previous command in its joint input, the "
+                   "rest measured (0: measured only; EIPL's test.py --input_param is 1 minus it); default: the "
+                   "\"deploy\" blend of the record MODEL.json beside the artifact (`hsarnn ship`), else 0")
     p.add_argument("--feedback-joints", metavar="I,J,...", help="blend only these joint indices (default: all)")
     p.add_argument("--out", required=True, type=Path, help="directory: <model>.json, table.md, trajectories/, <model>_C.gif")
     p.set_defaults(func=_eval)

@@ -126,6 +126,24 @@ def deployed(agent, config: EvalConfig):
     return Feedback(agent, config.feedback, config.feedback_joints) if config.feedback else agent
 
 
+def recorded_blend(model_path: str | Path) -> tuple[float, tuple[int, ...] | None]:
+    """The joint-input blend (EvalConfig.feedback, .feedback_joints) a shipped model is run with: the "deploy" of
+    its record, MODEL.json beside MODEL.safetensors (`hsarnn ship`); measured joints only (0) without one."""
+    record = Path(model_path).with_suffix(".json")
+    if not record.is_file():
+        return 0.0, None
+    try:
+        deploy = json.loads(record.read_text()).get("deploy")
+    except (json.JSONDecodeError, AttributeError) as e:
+        raise ValueError(f"{record}: not a JSON object ({e})") from None
+    if not deploy:
+        return 0.0, None
+    if not isinstance(deploy, dict) or not isinstance(deploy.get("feedback"), (int, float)):
+        raise ValueError(f"{record}: deploy: {deploy!r} has no numeric \"feedback\"")
+    joints = deploy.get("feedback_joints")
+    return float(deploy["feedback"]), tuple(int(j) for j in joints) if joints else None
+
+
 def policy(path: str | Path, backend: str):
     if backend not in BACKENDS:
         raise ValueError(f"backend: {backend!r} is none of {BACKENDS}")

@@ -9,18 +9,21 @@ from pathlib import Path
 import numpy as np
 
 from .analyze import _model_order
-from .evaluate import EvalConfig, evaluate
+from .evaluate import EvalConfig, evaluate, recorded_blend
 from .scene import TAUGHT
 
 
 def sweep(models: list[Path], speeds: list[float], out: Path, trials: int, positions: tuple[str, ...],
           backend: str = "rust", progress: bool = True, steps: int = EvalConfig.steps) -> dict:
-    """Evaluates every model at every speed into OUT/<k>x/, then writes OUT/sweep.json, sweep.md and
-    success_vs_speed.png from what is there."""
+    """Evaluates every model at every speed, each on the blend its record deploys it with (`recorded_blend`),
+    into OUT/<k>x/, then writes OUT/sweep.json, sweep.md and success_vs_speed.png from what is there."""
+    blends = {model: recorded_blend(model) for model in models}
     for speed in speeds:
         for model in models:
-            evaluate(model, backend, out / f"{speed:g}x", EvalConfig(speed=speed, trials=trials, positions=positions, steps=steps),
-                     progress=progress)
+            feedback, joints = blends[model]
+            config = EvalConfig(speed=speed, trials=trials, positions=positions, steps=steps, feedback=feedback,
+                                feedback_joints=joints)
+            evaluate(model, backend, out / f"{speed:g}x", config, progress=progress)
     return summarise(out)
 
 

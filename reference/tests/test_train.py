@@ -168,9 +168,13 @@ def test_closed_loop_check_keeps_the_best_weights_and_resumes_with_them(tiny_dat
     assert record["train_config"]["epochs"] == 8 and record["data_shape"] == list(tiny_data.shape)
     assert set(record["final_losses"]) == {"image_loss", "joint_loss", "point_loss", "loss"}
     assert record["training_seconds"] > 0
-    artifact, record_path = ship(tmp_path, tmp_path / "shipped" / "last", weights="checkpoint")
+    assert record["deploy"] == {"feedback": cfg.feedback, "feedback_joints": None}  # as trained: measured joints
+    artifact, record_path = ship(tmp_path, tmp_path / "shipped" / "last", weights="checkpoint", feedback=0.5)
     _assert_same_weights(load_artifact(artifact).model.state_dict(), load_checkpoint(tmp_path)["model"])
-    assert json.loads(record_path.read_text())["weights_epoch"] == 8
+    record = json.loads(record_path.read_text())
+    assert record["weights_epoch"] == 8 and record["deploy"]["feedback"] == 0.5
+    with pytest.raises(ValueError, match="feedback: 1.5"):
+        ship(tmp_path, tmp_path / "shipped" / "bad", feedback=1.5)
 
 
 def test_closed_loop_check_must_report_success(tiny_data, tmp_path):

@@ -85,6 +85,39 @@ def test_sweep_tabulates_success_by_speed(artifacts, tmp_path):
     assert (tmp_path / "success_vs_speed.png").stat().st_size > 1000
 
 
+def test_eval_and_sweep_deploy_a_model_on_the_blend_its_record_names(artifacts, tmp_path, capsys):
+    """`hsarnn ship` writes the blend a model is run with into MODEL.json; eval and sweep take it from there unless
+    told otherwise, and an artifact without a record runs on measured joints."""
+    import shutil
+
+    from robot.cli import main
+    from robot.evaluate import recorded_blend
+    from robot.sweep import sweep
+
+    shipped = tmp_path / "models" / "hsarnnst.safetensors"
+    shipped.parent.mkdir()
+    shutil.copyfile(artifacts["hsarnnst"], shipped)
+    shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": 0.5, "feedback_joints": [7]}}))
+    assert recorded_blend(shipped) == (0.5, (7,)) and recorded_blend(artifacts["sarnn"]) == (0.0, None)
+
+    def run(*flags):
+        out = tmp_path / f"eval{len(flags)}"
+        assert main(["eval", "--model", str(shipped), "--positions", "C", "--trials", "1", "--steps", "3",
+                     "--out", str(out), *flags]) == 0
+        return json.loads((out / "hsarnnst.json").read_text())
+
+    result = run()
+    assert (result["feedback"], result["feedback_joints"]) == (0.5, [7])
+    assert "as its record" in capsys.readouterr().err
+    assert run("--feedback", "0")["feedback"] == 0.0
+    sweep([artifacts["sarnn"], shipped], [1.0], tmp_path / "sweep", trials=1, positions=("C",), progress=False, steps=3)
+    assert [json.loads((tmp_path / "sweep" / "1x" / f"{m}.json").read_text())["feedback"]
+            for m in ("sarnn", "hsarnnst")] == [0.0, 0.5]
+    shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": "half"}}))
+    with pytest.raises(ValueError, match="hsarnnst.json: deploy"):
+        recorded_blend(shipped)
+
+
 @pytest.mark.parametrize("backend", ["rust", "torch"])
 def test_both_in_process_backends_refuse_non_finite_readings_alike(artifacts, backend):
     agent = policy(artifacts["sarnn"], backend)

@@ -27,7 +27,8 @@ def test_train_with_closed_loop_check_logs_success_and_keeps_best(tmp_path):
     assert load_checkpoint(tmp_path / "run")["best"]["epoch"] == 1
 
 
-@pytest.mark.parametrize("feedback, joints, flags", [(0.0, None, []), (0.5, (7,), ["--feedback", "0.5", "--feedback-joints", "7"]),
+@pytest.mark.parametrize("feedback, joints, flags", [(0.0, None, ["--feedback", "0.0"]),
+                                                     (0.5, (7,), ["--feedback", "0.5", "--feedback-joints", "7"]),
                                                      (0.25, None, ["--feedback", "0.25"]),
                                                      (0.5, (), ["--feedback", "0.5"])])  # TrainConfig's every joint
 def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(tmp_path, monkeypatch, feedback, joints,
@@ -50,7 +51,8 @@ def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(
     metrics = _closed_loop(tmp_path / "m.safetensors", "A", (1.0,), 2, seed=7, feedback=feedback, feedback_joints=joints)
     (command,) = commands
     assert command[command.index("--seed") + 1] == "7" and command[command.index("--trials") + 1] == "2"
-    assert command[command.index("--out") + 2:] == flags  # measured joints unless a share is given
+    # named even when 0, so that a record beside the artifact (`recorded_blend`) never chooses the check's blend
+    assert command[command.index("--out") + 2:] == flags
     assert metrics["success"] == 0.5 and metrics["cups_grasped"] == 2.0
 
 

@@ -69,24 +69,32 @@ WEIGHTS = ("best", "latest", "checkpoint")
 def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "best",
          feedback: float | None = None) -> tuple[Path, Path]:
     """A run's weights -> OUT.safetensors, and its record -> OUT.json. `weights`: "best" (the best closed-loop
-    check's, RUN_DIR/best.safetensors), "latest" (the last check's) or "checkpoint" (the last checkpoint's).
-    The record's "deploy" is the joint-input blend the model is to be run with (`hsarnn eval --feedback`):
+    check's, RUN_DIR/best.safetensors), "latest" (the last check's) or "checkpoint" (the last checkpoint's); only
+    "checkpoint" needs RUN_DIR/checkpoint. The record's "deploy" is the joint-input blend the model is to be run with (`hsarnn eval --feedback`):
     `feedback`, or by default the share of its own predictions it was trained on, at the joints it was fed."""
-    from .train import load_checkpoint
+    from .train import _score, load_checkpoint
 
     if weights not in WEIGHTS:
         raise ValueError(f"weights: {weights!r} is none of {WEIGHTS}")
     root, out = Path(run_dir), Path(out)
-    ckpt = load_checkpoint(root / "checkpoint")
     record = training_record(root)
+    checks = record["closed_loop_checks"]
+    # A finished run may be kept without its optimiser state: then the best check is found again in its metrics,
+    # by the training's own rule (the first check of the highest score).
+    if (root / "checkpoint").exists() or weights == "checkpoint":
+        ckpt = load_checkpoint(root / "checkpoint")
+        best_epoch, last_epoch = (ckpt.get("best") or {}).get("epoch"), ckpt["epoch"]
+    else:
+        best_epoch = max(checks, key=_score)["epoch"] if checks else None
+        last_epoch = None
     train_config = record["train_config"]
     share = train_config.get("feedback", 0.0) if feedback is None else feedback
     if not 0.0 <= share <= 1.0:
         raise ValueError(f"feedback: {share} is not in [0, 1]")
     record["deploy"] = {"feedback": share, "feedback_joints": list(train_config.get("feedback_joints") or []) or None}
     record["weights"] = weights
-    record["weights_epoch"] = {"best": (ckpt.get("best") or {}).get("epoch"), "checkpoint": ckpt["epoch"],
-                               "latest": max((c["epoch"] for c in record["closed_loop_checks"]), default=None)}[weights]
+    record["weights_epoch"] = {"best": best_epoch, "checkpoint": last_epoch,
+                               "latest": max((c["epoch"] for c in checks), default=None)}[weights]
     out.parent.mkdir(parents=True, exist_ok=True)
     artifact, record_path = out.with_suffix(".safetensors"), out.with_suffix(".json")
     if weights == "checkpoint":

@@ -175,6 +175,13 @@ def test_closed_loop_check_keeps_the_best_weights_and_resumes_with_them(tiny_dat
     assert record["weights_epoch"] == 8 and record["deploy"]["feedback"] == 0.5
     with pytest.raises(ValueError, match="feedback: 1.5"):
         ship(tmp_path, tmp_path / "shipped" / "bad", feedback=1.5)
+    # a finished run kept without its optimiser state ships its best weights, found again from its checks
+    (tmp_path / "checkpoint").unlink()
+    artifact, record_path = ship(tmp_path, tmp_path / "shipped" / "kept")
+    _assert_same_weights(load_artifact(artifact).model.state_dict(), seen[1])
+    assert json.loads(record_path.read_text())["weights_epoch"] == 4
+    with pytest.raises(CheckpointError, match="checkpoint: no such checkpoint"):
+        ship(tmp_path, tmp_path / "shipped" / "none", weights="checkpoint")
 
 
 def test_closed_loop_check_must_report_success(tiny_data, tmp_path):

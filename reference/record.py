@@ -70,8 +70,9 @@ def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "bes
          feedback: float | None = None) -> tuple[Path, Path]:
     """A run's weights -> OUT.safetensors, and its record -> OUT.json. `weights`: "best" (the best closed-loop
     check's, RUN_DIR/best.safetensors), "latest" (the last check's) or "checkpoint" (the last checkpoint's); only
-    "checkpoint" needs RUN_DIR/checkpoint. The record's "deploy" is the joint-input blend the model is to be run with (`hsarnn eval --feedback`):
-    `feedback`, or by default the share of its own predictions it was trained on, at the joints it was fed."""
+    "checkpoint" needs RUN_DIR/checkpoint. The record's "deploy" is the joint-input blend the model is to be run
+    with (`hsarnn eval --feedback`): `feedback`, or by default the share of its own predictions it was trained on,
+    at the joints it was fed."""
     from .train import _score, load_checkpoint
 
     if weights not in WEIGHTS:

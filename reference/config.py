@@ -198,6 +198,11 @@ class TrainConfig:
     # What it sees and its points are, since the scene stands still too (0: none, as EIPL).
     hold: float = 0.0
     hold_steps: int = 20
+    # The pause only where the lesson's arm stands (nearly) still anyway (reference.train.resting_steps): the scripted
+    # teacher's waypoints, where the arm of an ST model in closed loop comes to rest and can stay for good (SARNNST
+    # at C: 60 steps at the lift above the third cup, README, "The ladder", twenty-fifth sitting). Paused there, the
+    # lesson shows that the arm goes on however long it stood (False: anywhere among the trained steps).
+    hold_at_rest: bool = False
     # Weight of the joint loss where a joint's target moves more than reference.train.ACTION_CHANGE of its range in
     # one step: only fingers commanded at once move that fast (hsarnn collect --gripper-step). An ST model unsure
     # of the step at which to act puts a share of its mass on acting at each of several steps; under the argmax it
@@ -279,6 +284,8 @@ class TrainConfig:
         if not 0.0 <= self.hold <= 1.0 or self.hold_steps < 1:
             raise ValueError(f"TrainConfig.hold: {self.hold} is not a share in [0, 1], or hold_steps "
                              f"{self.hold_steps} is not positive")
+        if self.hold_at_rest and not self.hold:
+            raise ValueError("TrainConfig.hold_at_rest: it places hold's pause, so it needs hold > 0")
         if self.action_weight <= 0:
             raise ValueError(f"TrainConfig.action_weight: {self.action_weight} is not positive")
         if self.finger_stall < 0:

@@ -83,14 +83,33 @@ def window_starts(steps: int, length: int, gen: torch.Generator) -> list[int]:
     return sorted({0, *(min(start, steps - length) for start in range(offset, steps, length))})
 
 
-def window_frames(start: int, warm: int, length: int, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+# of a joint's range in one step: below it on every arm joint the lesson's arm stands at a waypoint (the lessons'
+# arm passes its waypoints at under 0.001 and moves at up to 0.07 between them)
+REST_CHANGE = 0.002
+
+
+def resting_steps(joints: torch.Tensor) -> torch.Tensor:
+    """(N, T) of lessons' joints (N, T, D) on the [0, 1] scale: the steps at which every arm joint (all but the
+    fingers, the last) moved less than REST_CHANGE from the step before (step 0: never)."""
+    moved = (joints[:, 1:, :-1] - joints[:, :-1, :-1]).abs().amax(-1)
+    return torch.cat([torch.zeros_like(moved[:, :1], dtype=torch.bool), moved < REST_CHANGE], 1)
+
+
+def window_frames(start: int, warm: int, length: int, cfg: TrainConfig, gen: torch.Generator,
+                  resting: torch.Tensor | None = None) -> torch.Tensor:
     """The frame indices of a window: `warm` burn-in steps before `start`, then `length` trained steps; with
     probability cfg.hold one frame among the trained steps (not the last) repeats U(1, cfg.hold_steps) more times,
     the arm standing still, and the window is cut back to its length (the joint loss skips the repeats: core_losses).
-    No draw is made without cfg.hold."""
+    With cfg.hold_at_rest the frame is one of the lesson's `resting` steps (T,) (resting_steps), and a window
+    without one has no pause. No draw is made without cfg.hold."""
     frames = torch.arange(start - warm, start + length)
     if cfg.hold and float(torch.rand((), generator=gen)) < cfg.hold:
-        at = int(torch.randint(warm, warm + length - 1, (), generator=gen))
+        candidates = torch.arange(warm, warm + length - 1)
+        if cfg.hold_at_rest:
+            candidates = candidates[resting[frames[candidates]]]
+            if not len(candidates):
+                return frames
+        at = int(candidates[torch.randint(len(candidates), (), generator=gen)])
         pause = int(torch.randint(1, cfg.hold_steps + 1, (), generator=gen))
         frames = torch.cat([frames[:at + 1], frames[at].repeat(pause), frames[at + 1:]])[:warm + length]
     return frames
@@ -557,6 +576,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         raise ValueError("TrainConfig.finger_stall, mix: they derive targets from the inputs; this dataset has its own "
                          "targets (targets.npy)")
     held = held_reading(joints_all)
+    resting = resting_steps(joints_all) if cfg.hold_at_rest else None
     train_model: torch.nn.Module = model
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel
@@ -606,7 +626,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         for batch in batches:
             warm = min(min(start for _, start in batch), cfg.burn_in)
             sequences = torch.tensor([i for i, _ in batch])
-            span = torch.stack([window_frames(start, warm, length, cfg, gen) for _, start in batch])
+            span = torch.stack([window_frames(start, warm, length, cfg, gen, None if resting is None else resting[i])
+                                for i, start in batch])
             commanded = taught_commands(span, warm) if cfg.hold else None
             window_targets = None
             if targets_all is not None:  # a relabelled rollout's steps without a label (NaN) are not taught

@@ -44,7 +44,8 @@ def _train(args: argparse.Namespace) -> None:
                  joint_shift=args.joint_shift,
                  ignored_points=None if args.ignore_points is None else _indices(args.ignore_points),
                  finger_stall=args.finger_stall,
-                 hold=args.hold, hold_steps=args.hold_steps, action_weight=args.action_weight,
+                 hold=args.hold, hold_steps=args.hold_steps, hold_at_rest=args.hold_at_rest or None,
+                 action_weight=args.action_weight,
                  joint_shift_joints=None if args.shift_joints is None else _named_joints(args.shift_joints, "--shift-joints"),
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
@@ -384,6 +385,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "U(1, --hold-steps) more times and the joint loss skips the repeats (their commands are not taught), so "
                    "that the model keys which cup comes next to what it did, not to the clock (0: none, the default)")
     p.add_argument("--hold-steps", type=int, help="the longest pause of --hold, in steps (default 20)")
+    p.add_argument("--hold-at-rest", action="store_true", help="pause --hold's windows only at a step where the "
+                   "lesson's arm stands still anyway (its waypoints), where a model in closed loop can come to rest "
+                   "for good")
     p.add_argument("--action-weight", type=float, help="weight of the joint loss where a joint's target moves more "
                    "than a tenth of its range in one step (fingers commanded at once, hsarnn collect --gripper-step), "
                    "so that an ST model unsure when to act acts rather than waits (1: none, the default)")

@@ -263,6 +263,40 @@ def test_window_frames_hold_one_trained_frame_and_go_on(warm, length, hold_steps
     assert max(pauses) > 1 or hold_steps == 1 or length == 2
 
 
+def test_resting_steps_are_where_every_arm_joint_stands_and_the_fingers_do_not_count():
+    from reference.train import REST_CHANGE, resting_steps
+
+    joints = torch.zeros(1, 6, 3)
+    joints[0, :, 0] = torch.tensor([0.0, 0.5, 0.5 + REST_CHANGE / 2, 0.6, 0.6, 0.6])
+    joints[0, 4, 2] = 1.0  # the fingers jump at step 4: it rests all the same
+    joints[0, 5, 1] = 2 * REST_CHANGE  # one arm joint moves at step 5: no rest
+    assert resting_steps(joints)[0].tolist() == [False, False, True, False, True, False]
+
+
+@pytest.mark.parametrize("warm,length", [(10, 50), (0, 12)])
+def test_hold_at_rest_pauses_only_on_a_resting_step_and_not_without_one(warm, length):
+    from reference.train import window_frames
+
+    cfg = TrainConfig(hold=1.0, hold_steps=8, hold_at_rest=True)
+    resting = torch.zeros(400, dtype=torch.bool)
+    waypoints = {100 + 3, 100 + length - 4}  # two among the trained steps
+    resting[list(waypoints)] = True
+    resting[[99, 100 + length - 1]] = True  # in the burn-in, and the last trained step: never a pause's
+    paused_at = set()
+    for seed in range(40):
+        frames = window_frames(100, warm, length, cfg, torch.Generator().manual_seed(seed), resting).tolist()
+        assert len(frames) == warm + length
+        stays = {a for a, b in zip(frames, frames[1:]) if a == b}
+        assert len(stays) == 1 and stays <= waypoints, frames
+        paused_at |= stays
+    assert paused_at == waypoints  # either can be the pause's
+    resting[:] = False
+    assert window_frames(100, warm, length, cfg, torch.Generator().manual_seed(0), resting).tolist() == \
+        list(range(100 - warm, 100 + length))
+    with pytest.raises(ValueError, match="hold_at_rest"):
+        TrainConfig(hold_at_rest=True)
+
+
 def test_a_pause_teaches_no_command_and_the_rest_are_taught_as_before():
     from reference.model import DPLModel
     from reference.train import core_losses, taught_commands, window_frames

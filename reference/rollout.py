@@ -44,3 +44,39 @@ def rollout(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, feedbac
         enc_points=torch.stack([o.enc_points for o in outs], 1),
         images=torch.stack([o.image for o in outs], 1) if with_image else None,
     )
+
+
+# of a joint's range: a command this far from the frame the arm stands at, on any joint (the fingers acting, too),
+# has left it
+LEAVE_DISTANCE = 0.02
+
+
+@dataclass
+class Standstill:
+    sequence: int
+    step: int  # the first step of one of the lesson's waypoints (reference.train.resting_steps)
+    departure: int | None  # steps the model took to command a joint LEAVE_DISTANCE away; None: it stayed
+
+
+@torch.no_grad()
+def standstills(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, steps: int = 60, feedback: float = 0.0,
+                leave: float = LEAVE_DISTANCE) -> list[Standstill]:
+    """Whether the model starts the arm again where its lessons (images (N, T, 3, H, W), joints (N, T, D)) stand
+    still: rolled out over each lesson to a waypoint's first step (`feedback` as in `rollout`), then that frame
+    repeated `steps` more times (its image, and its joints blended with the model's own previous command), as in
+    a closed loop that has come to rest there and sees nothing move. Leaving is commanding any joint away, the
+    fingers acting included. A model that relies on its input moving to go on stays for good (README, "The
+    ladder", twenty-fifth sitting). The lesson's last rest, which lasts to its end, is not a waypoint."""
+    from .train import resting_steps
+
+    rest = resting_steps(joints)
+    found = []
+    for n in range(joints.shape[0]):
+        for w in range(1, joints.shape[1]):
+            if not rest[n, w] or rest[n, w - 1] or rest[n, w:].all():
+                continue
+            frames = torch.cat([torch.arange(w + 1), torch.full((steps,), w)])
+            out = rollout(model, images[n:n + 1, frames], joints[n:n + 1, frames], feedback, with_image=False)
+            away = (out.joints[0, w:] - joints[n, w]).abs().amax(-1) > leave
+            found.append(Standstill(n, w, int(away.nonzero()[0]) if away.any() else None))
+    return found

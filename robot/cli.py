@@ -277,6 +277,38 @@ def _relabel(args: argparse.Namespace) -> None:
           f"{taught} of their steps labelled from their lessons")
 
 
+def _stand(args: argparse.Namespace) -> None:
+    from reference.artifact import load_artifact
+    from reference.data import load_dataset
+    from reference.rollout import LEAVE_DISTANCE, standstills
+
+    from .evaluate import recorded_blend
+
+    model, data = load_artifact(args.model).model, load_dataset(args.data)
+    if data.image_size != model.config.image_size or data.shape[2] != model.config.joint_dim:
+        raise ValueError(f"{args.data}: images {data.image_size} and {data.shape[2]} joints do not fit the model "
+                         f"({model.config.image_size}, {model.config.joint_dim} joints)")
+    if args.steps < 1:
+        raise ValueError(f"--steps: {args.steps} is not positive")
+    feedback = recorded_blend(args.model)[0] if args.feedback is None else args.feedback
+    found = standstills(model, data.image_tensor(), data.joint_tensor(), args.steps, feedback)
+    positions = data.meta.get("positions") or [str(i) for i in range(data.shape[0])]
+    print(f"{model.config.name} on the blend {feedback:g}: steps until a joint is commanded {LEAVE_DISTANCE} of its "
+          f"range away from each waypoint of the lessons, the scene standing still there for {args.steps} steps")
+    print("| lesson | waypoints (first step: steps to leave) | stays |")
+    print("|---|---|---|")
+    for n, position in enumerate(positions):
+        mine = [f for f in found if f.sequence == n]
+        cells = ", ".join(f"{f.step}: {'stays' if f.departure is None else f.departure}" for f in mine)
+        print(f"| {position} | {cells} | {sum(f.departure is None for f in mine)} of {len(mine)} |")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"model": model.config.name, "feedback": feedback, "steps": args.steps,
+                                        "leave": LEAVE_DISTANCE, "standstills": [
+                                            {"lesson": positions[f.sequence], "step": f.step,
+                                             "departure": f.departure} for f in found]}, indent=2) + "\n")
+
+
 def _eval(args: argparse.Namespace) -> None:
     from .evaluate import EvalConfig, evaluate, recorded_blend
 
@@ -444,6 +476,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fed-joints", metavar="I,J,...", help="feed back only these joint indices (default: all); the "
                    "others are the recorded ones")
     p.set_defaults(func=_replay)
+
+    p = sub.add_parser("stand", help="where the lessons' arm stands still (their waypoints), whether the model starts "
+                       "it again when the scene stands still there: a closed loop that comes to rest at a waypoint "
+                       "otherwise stays for good")
+    p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
+    p.add_argument("--data", required=True, type=Path, help="its lessons")
+    p.add_argument("--steps", type=int, default=60, help="how long the scene stands still at each waypoint")
+    p.add_argument("--feedback", type=float, help="share of the model's previous command in its joint input, as "
+                   "hsarnn eval; default: the record's \"deploy\" blend, else 0")
+    p.add_argument("--out", type=Path, help="also write the findings to this JSON file")
+    p.set_defaults(func=_stand)
 
     p = sub.add_parser("bench", help="per-step latency: PyTorch eager, TorchScript, ONNX Runtime and the Rust engine")
     p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")

@@ -122,3 +122,30 @@ def test_rollout_feeds_back_only_the_named_joints():
                                    model(images, joints).joints, rtol=0, atol=1e-12)
         with pytest.raises(ValueError, match="fed joint 8"):
             rollout(model, images, joints, with_image=False, fed_joints=[8])
+
+
+@pytest.mark.parametrize("name", ["sarnn", "hsarnn"])  # an untrained ST head's argmax stands at one bin
+def test_standstills_find_each_waypoint_and_time_the_departure_as_teacher_forcing_does(name):
+    """reference.rollout.standstills against model.forward (the batched teacher-forced path, not the step loop)
+    over the lesson to a waypoint with its frame repeated: each waypoint's first step, the lesson's last rest left
+    out, and the first held step whose command is `leave` away from the frame on any joint."""
+    from reference.rollout import standstills
+    from reference.train import REST_CHANGE
+
+    torch.manual_seed(4)
+    model = DPLModel(named_config(name, image_size=(24, 24))).double().eval()
+    images, joints = torch.rand(1, 12, 3, 24, 24, dtype=torch.float64), torch.rand(1, 12, 8, dtype=torch.float64)
+    joints[0, 4:7, :-1] = joints[0, 3, :-1] + REST_CHANGE / 4  # a waypoint from step 4 (the fingers may move)
+    joints[0, 10:, :-1] = joints[0, 9, :-1]  # the lesson's last rest, to its end: not a waypoint
+    steps, feedback = 5, 0.5
+    with torch.no_grad():
+        frames = torch.cat([torch.arange(5), torch.full((steps,), 4)])
+        held = model(images[:, frames], joints[:, frames], feedback=feedback).joints[0, 4:]
+    distance = (held - joints[0, 4]).abs().amax(-1)
+    assert distance.min() < distance.max()  # the commands wander while the scene stands still
+    leave = float(distance.min() + distance.max()) / 2  # some held steps are that far away, some not
+    found = standstills(model, images, joints, steps, feedback, leave)
+    assert [(f.sequence, f.step) for f in found] == [(0, 4)]
+    assert found[0].departure == int((distance > leave).nonzero()[0])
+    assert standstills(model, images, joints, steps, feedback, float(distance.max()) + 1)[0].departure is None
+    assert standstills(model, images, joints, steps, feedback, 0.0)[0].departure == 0

@@ -152,6 +152,13 @@ def _export(args: argparse.Namespace) -> None:
         print(f"wrote {args.onnx} (one full step; state as inputs state0.. and outputs new_state0..)")
 
 
+def _require_fit(model, data, path: Path) -> None:
+    """Refuses a dataset whose images or joint count the model was not built for, naming the dataset."""
+    if data.image_size != model.config.image_size or data.shape[2] != model.config.joint_dim:
+        raise ValueError(f"{path}: images {data.image_size} and {data.shape[2]} joints do not fit the model "
+                         f"({model.config.image_size}, {model.config.joint_dim} joints)")
+
+
 def _replay(args: argparse.Namespace) -> None:
     import numpy as np
 
@@ -162,9 +169,7 @@ def _replay(args: argparse.Namespace) -> None:
     artifact = load_artifact(args.model)
     data = load_dataset(args.data)
     model = artifact.model
-    if data.image_size != model.config.image_size or data.shape[2] != model.config.joint_dim:
-        raise ValueError(f"{args.data}: images {data.image_size} and {data.shape[2]} joints do not fit the model "
-                         f"({model.config.image_size}, {model.config.joint_dim} joints)")
+    _require_fit(model, data, args.data)
     fed = None if args.fed_joints is None else list(_indices(args.fed_joints))
     result = rollout(model, data.image_tensor(), data.joint_tensor(), feedback=args.feedback, with_image=False,
                      fed_joints=fed)
@@ -285,9 +290,7 @@ def _stand(args: argparse.Namespace) -> None:
     from .evaluate import recorded_blend
 
     model, data = load_artifact(args.model).model, load_dataset(args.data)
-    if data.image_size != model.config.image_size or data.shape[2] != model.config.joint_dim:
-        raise ValueError(f"{args.data}: images {data.image_size} and {data.shape[2]} joints do not fit the model "
-                         f"({model.config.image_size}, {model.config.joint_dim} joints)")
+    _require_fit(model, data, args.data)
     if args.steps < 1:
         raise ValueError(f"--steps: {args.steps} is not positive")
     feedback = recorded_blend(args.model)[0] if args.feedback is None else args.feedback

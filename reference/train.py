@@ -16,6 +16,7 @@ import io
 import json
 import math
 import os
+import re
 import time
 import warnings
 from dataclasses import dataclass
@@ -402,7 +403,9 @@ def plot_loss_curve(metrics_path: Path, png_path: Path) -> None:
         ax = axes[0, 1]
         at = [r["epoch"] for r in checks]
         for key, label in ((k, k.removeprefix("closed_loop_")) for k in checks[-1] if k.startswith("closed_loop_success")):
-            ax.plot(at, [100 * r.get(key, float("nan")) for r in checks], "o-", label=f"{label} (%)")
+            per_position = re.fullmatch(r"success_[\d.]+x_\w+", label) is not None  # thin: the totals lead
+            ax.plot(at, [100 * r.get(key, float("nan")) for r in checks], ".:" if per_position else "o-",
+                    alpha=0.6 if per_position else 1.0, label=f"{label} (%)")
         ax.set_ylim(-5, 105)
         ax.set_xlabel("epoch")
         ax.set_ylabel("closed-loop success (%)")

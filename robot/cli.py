@@ -102,6 +102,8 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
             cups = [c for p in result["positions"].values() for c in p["cups_grasped"]]
             metrics[f"success_{speed:g}x"] = result["average_success_rate"]
             metrics[f"cups_grasped_{speed:g}x"] = sum(cups) / len(cups)
+            for position, trials_at in result["positions"].items():  # which taught position a check loses
+                metrics[f"success_{speed:g}x_{position}"] = trials_at["success_rate"]
     metrics["success"] = sum(metrics[f"success_{k:g}x"] for k in speeds) / len(speeds)
     metrics["cups_grasped"] = sum(metrics[f"cups_grasped_{k:g}x"] for k in speeds) / len(speeds)
     return metrics

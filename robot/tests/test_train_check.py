@@ -21,7 +21,8 @@ def test_train_with_closed_loop_check_logs_success_and_keeps_best(tmp_path):
                  "--preset", "quick", "--epochs", "1", "--eval-every", "1", "--eval-speeds", "1,3", "--eval-trials", "1"])
     assert code == 0
     (row,) = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
-    for key in ("success", "cups_grasped", "success_1x", "success_3x", "cups_grasped_1x", "cups_grasped_3x"):
+    for key in ("success", "cups_grasped", "success_1x", "success_3x", "cups_grasped_1x", "cups_grasped_3x",
+                "success_1x_C", "success_3x_C"):
         assert 0.0 <= row[f"closed_loop_{key}"] <= (3.0 if "cups" in key else 1.0), key
     assert (tmp_path / "run" / "best.safetensors").is_file()
     assert load_checkpoint(tmp_path / "run")["best"]["epoch"] == 1
@@ -53,7 +54,7 @@ def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(
     assert command[command.index("--seed") + 1] == "7" and command[command.index("--trials") + 1] == "2"
     # named even when 0, so that a record beside the artifact (`recorded_blend`) never chooses the check's blend
     assert command[command.index("--out") + 2:] == flags
-    assert metrics["success"] == 0.5 and metrics["cups_grasped"] == 2.0
+    assert metrics["success"] == 0.5 and metrics["cups_grasped"] == 2.0 and metrics["success_1x_A"] == 0.5
 
 
 def test_st_sigma_is_refused_for_a_model_without_the_softmax_transformation(tmp_path, capsys):

@@ -67,12 +67,12 @@ WEIGHTS = ("best", "latest", "checkpoint")
 
 
 def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "best",
-         feedback: float | None = None) -> tuple[Path, Path]:
+         feedback: float | None = None, feedback_joints: tuple[int, ...] | None = None) -> tuple[Path, Path]:
     """A run's weights -> OUT.safetensors, and its record -> OUT.json. `weights`: "best" (the best closed-loop
     check's, RUN_DIR/best.safetensors), "latest" (the last check's) or "checkpoint" (the last checkpoint's); only
     "checkpoint" needs RUN_DIR/checkpoint. The record's "deploy" is the joint-input blend the model is to be run
-    with (`hsarnn eval --feedback`): `feedback`, or by default the share of its own predictions it was trained on,
-    at the joints it was fed."""
+    with (`hsarnn eval --feedback`): `feedback`, or by default the share of its own predictions it was trained on;
+    at `feedback_joints`, or by default the joints it was fed."""
     from .train import _score, load_checkpoint
 
     if weights not in WEIGHTS:
@@ -92,7 +92,11 @@ def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "bes
     share = train_config.get("feedback", 0.0) if feedback is None else feedback
     if not 0.0 <= share <= 1.0:
         raise ValueError(f"feedback: {share} is not in [0, 1]")
-    record["deploy"] = {"feedback": share, "feedback_joints": list(train_config.get("feedback_joints") or []) or None}
+    joints = train_config.get("feedback_joints") if feedback_joints is None else feedback_joints
+    dim = record["model_config"]["joint_dim"]
+    if any(not 0 <= j < dim for j in joints or ()):
+        raise ValueError(f"feedback_joints: {list(joints)} names a joint outside the model's {dim}")
+    record["deploy"] = {"feedback": share, "feedback_joints": list(joints or []) or None}
     record["weights"] = weights
     record["weights_epoch"] = {"best": best_epoch, "checkpoint": last_epoch,
                                "latest": max((c["epoch"] for c in checks), default=None)}[weights]

@@ -73,7 +73,8 @@ def _train(args: argparse.Namespace) -> None:
 def _ship(args: argparse.Namespace) -> None:
     from reference.record import ship
 
-    for path in ship(args.run_dir, args.out, args.weights, args.feedback):
+    joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
+    for path in ship(args.run_dir, args.out, args.weights, args.feedback, joints):
         print(f"wrote {path}")
 
 
@@ -465,6 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the best closed-loop check's, the last check's, or the last checkpoint's")
     p.add_argument("--feedback", type=float, help="the joint-input blend to deploy it with, recorded in OUT.json for "
                    "`hsarnn eval` and `sweep` (default: the share of its own predictions it was trained on, --feedback)")
+    p.add_argument("--feedback-joints", metavar="I,J,...", help="the joints that blend takes (default: those it was "
+                   "trained to feed back, --feedback-joints; the others read measured joints)")
     p.set_defaults(func=_ship)
 
     p = sub.add_parser("export", help="write the single-file .safetensors artifact of a checkpoint")

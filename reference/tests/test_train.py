@@ -175,6 +175,11 @@ def test_closed_loop_check_keeps_the_best_weights_and_resumes_with_them(tiny_dat
     assert record["weights_epoch"] == 8 and record["deploy"]["feedback"] == 0.5
     with pytest.raises(ValueError, match="feedback: 1.5"):
         ship(tmp_path, tmp_path / "shipped" / "bad", feedback=1.5)
+    # deployed with the fingers on its own commands and the arm on measured joints
+    _, record_path = ship(tmp_path, tmp_path / "shipped" / "fingers", feedback=1.0, feedback_joints=(7,))
+    assert json.loads(record_path.read_text())["deploy"] == {"feedback": 1.0, "feedback_joints": [7]}
+    with pytest.raises(ValueError, match=r"feedback_joints: \[8\] names a joint outside the model's 8"):
+        ship(tmp_path, tmp_path / "shipped" / "bad", feedback=1.0, feedback_joints=(8,))
     # a finished run kept without its optimiser state ships its best weights, found again from its checks
     (tmp_path / "checkpoint").unlink()
     artifact, record_path = ship(tmp_path, tmp_path / "shipped" / "kept")

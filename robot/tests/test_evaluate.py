@@ -118,6 +118,19 @@ def test_eval_and_sweep_deploy_a_model_on_the_blend_its_record_names(artifacts, 
         recorded_blend(shipped)
 
 
+def test_ship_records_the_joints_its_blend_takes_for_eval(tmp_path, capsys):
+    """`hsarnn ship --feedback 1 --feedback-joints 7` of a kept run: eval reads back the fingers on the model's own
+    commands and the arm on measured joints; a joint the model lacks is refused."""
+    from robot.cli import main
+    from robot.evaluate import recorded_blend
+
+    out = tmp_path / "sarnnst"
+    assert main(["ship", "models/wip/sarnnst_own", "--out", str(out), "--feedback", "1", "--feedback-joints", "7"]) == 0
+    assert recorded_blend(out.with_suffix(".safetensors")) == (1.0, (7,))
+    assert main(["ship", "models/wip/sarnnst_own", "--out", str(out), "--feedback-joints", "8"]) == 2
+    assert "feedback_joints: [8] names a joint outside the model's 8" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("backend", ["rust", "torch"])
 def test_both_in_process_backends_refuse_non_finite_readings_alike(artifacts, backend):
     agent = policy(artifacts["sarnn"], backend)

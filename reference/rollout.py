@@ -60,9 +60,9 @@ class Standstill:
 
 @torch.no_grad()
 def standstills(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, steps: int = 60, feedback: float = 0.0,
-                leave: float = LEAVE_DISTANCE) -> list[Standstill]:
+                leave: float = LEAVE_DISTANCE, fed_joints: list[int] | None = None) -> list[Standstill]:
     """Whether the model starts the arm again where its lessons (images (N, T, 3, H, W), joints (N, T, D)) stand
-    still: rolled out over each lesson to a waypoint's first step (`feedback` as in `rollout`), then that frame
+    still: rolled out over each lesson to a waypoint's first step (`feedback`, `fed_joints` as in `rollout`), then that frame
     repeated `steps` more times (its image, and its joints blended with the model's own previous command), as in
     a closed loop that has come to rest there and sees nothing move. Leaving is commanding any joint away, the
     fingers acting included. A model that relies on its input moving to go on stays for good (README, "The
@@ -76,7 +76,8 @@ def standstills(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, ste
             if not rest[n, w] or rest[n, w - 1] or rest[n, w:].all():
                 continue
             frames = torch.cat([torch.arange(w + 1), torch.full((steps,), w)])
-            out = rollout(model, images[n:n + 1, frames], joints[n:n + 1, frames], feedback, with_image=False)
+            out = rollout(model, images[n:n + 1, frames], joints[n:n + 1, frames], feedback, with_image=False,
+                          fed_joints=fed_joints)
             away = (out.joints[0, w:] - joints[n, w]).abs().amax(-1) > leave
             found.append(Standstill(n, w, int(away.nonzero()[0]) if away.any() else None))
     return found

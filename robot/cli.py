@@ -296,10 +296,16 @@ def _stand(args: argparse.Namespace) -> None:
     _require_fit(model, data, args.data)
     if args.steps < 1:
         raise ValueError(f"--steps: {args.steps} is not positive")
-    feedback = recorded_blend(args.model)[0] if args.feedback is None else args.feedback
-    found = standstills(model, data.image_tensor(), data.joint_tensor(), args.steps, feedback)
+    joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
+    feedback = args.feedback
+    if feedback is None:  # as hsarnn eval: the record's blend, at its joints unless --feedback-joints names others
+        feedback, recorded_joints = recorded_blend(args.model)
+        joints = recorded_joints if args.feedback_joints is None else joints
+    found = standstills(model, data.image_tensor(), data.joint_tensor(), args.steps, feedback,
+                        fed_joints=None if joints is None else list(joints))
     positions = data.meta.get("positions") or [str(i) for i in range(data.shape[0])]
-    print(f"{model.config.name} on the blend {feedback:g}: steps until a joint is commanded {LEAVE_DISTANCE} of its "
+    at = "" if joints is None else f" at joints {','.join(map(str, joints))} (the others measured)"
+    print(f"{model.config.name} on the blend {feedback:g}{at}: steps until a joint is commanded {LEAVE_DISTANCE} of its "
           f"range away from each waypoint of the lessons, the scene standing still there for {args.steps} steps")
     print("| lesson | waypoints (first step: steps to leave) | stays |")
     print("|---|---|---|")
@@ -309,7 +315,8 @@ def _stand(args: argparse.Namespace) -> None:
         print(f"| {position} | {cells} | {sum(f.departure is None for f in mine)} of {len(mine)} |")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"model": model.config.name, "feedback": feedback, "steps": args.steps,
+        args.out.write_text(json.dumps({"model": model.config.name, "feedback": feedback,
+                                        "feedback_joints": None if joints is None else list(joints), "steps": args.steps,
                                         "leave": LEAVE_DISTANCE, "standstills": [
                                             {"lesson": positions[f.sequence], "step": f.step,
                                              "departure": f.departure} for f in found]}, indent=2) + "\n")
@@ -493,6 +500,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=60, help="how long the scene stands still at each waypoint")
     p.add_argument("--feedback", type=float, help="share of the model's previous command in its joint input, as "
                    "hsarnn eval; default: the record's \"deploy\" blend, else 0")
+    p.add_argument("--feedback-joints", metavar="I,J,...", help="blend only these joint indices (default: all, or "
+                   "the record's with its blend)")
     p.add_argument("--out", type=Path, help="also write the findings to this JSON file")
     p.set_defaults(func=_stand)
 

@@ -39,6 +39,16 @@ def test_stand_reports_every_waypoint_of_every_lesson_as_standstills_finds_it(tm
     table = capsys.readouterr().out
     assert "| A |" in table and "| C |" in table
 
+    # a shipped record's blend at its joints: the fingers on the model's own commands, the arm measured
+    (tmp_path / "m.json").write_text(json.dumps({"deploy": {"feedback": 1.0, "feedback_joints": [7]}}))
+    assert main(["stand", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"),
+                 "--steps", "4", "--out", str(tmp_path / "fingers.json")]) == 0
+    found = json.loads((tmp_path / "fingers.json").read_text())
+    assert (found["feedback"], found["feedback_joints"]) == (1.0, [7])
+    expected = standstills(model, data.image_tensor(), data.joint_tensor(), 4, 1.0, fed_joints=[7])
+    assert [s["departure"] for s in found["standstills"]] == [e.departure for e in expected]
+    assert "on the blend 1 at joints 7 (the others measured)" in capsys.readouterr().out
+
     assert main(["stand", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"),
                  "--steps", "0"]) == 2
     assert "--steps" in capsys.readouterr().err

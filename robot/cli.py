@@ -344,12 +344,14 @@ def _eval(args: argparse.Namespace) -> None:
 
 
 def _reach(args: argparse.Namespace) -> None:
-    from .evaluate import policy
+    from .evaluate import EvalConfig, deployed, policy, recorded_blend
     from .reach import ReachConfig, markdown, reach_map, write
 
     config = ReachConfig(step_mm=args.step_mm, speed=args.speed)
     for path in args.models:
-        rows = reach_map(policy(path, args.backend), config)
+        feedback, joints = recorded_blend(path)  # as sweep: each model on the joint input it is deployed with
+        rows = reach_map(deployed(policy(path, args.backend), EvalConfig(feedback=feedback, feedback_joints=joints)),
+                         config)
         print(markdown(path.stem, rows), end="")
         print("wrote " + ", ".join(str(p) for p in write(path.stem, rows, args.out, config)))
 
@@ -599,7 +601,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("reach", help="where each model reaches for its first cup as the stack moves from A to E: "
-                       "whether it interpolates between its taught positions (table and figure)")
+                       "whether it interpolates between its taught positions (table and figure); each on the blend "
+                       "its record deploys it with, as sweep")
     p.add_argument("models", nargs="+", type=Path, help="model artifacts (.safetensors)")
     p.add_argument("--step-mm", type=float, default=10.0, help="spacing of the stack positions (mm)")
     p.add_argument("--speed", type=float, default=1.0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -19,7 +20,7 @@ class Rollout:
 
 @torch.no_grad()
 def rollout(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, feedback: float = 1.0,
-            with_image: bool = True, fed_joints: list[int] | None = None) -> Rollout:
+            with_image: bool = True, fed_joints: Sequence[int] | None = None) -> Rollout:
     """Steps the model through recorded images (N, T, 3, H, W) in [0,1].
 
     At step 0 the joint input is the recorded joints[:, 0]; afterwards it is
@@ -60,7 +61,7 @@ class Standstill:
 
 @torch.no_grad()
 def standstills(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, steps: int = 60, feedback: float = 0.0,
-                leave: float = LEAVE_DISTANCE, fed_joints: list[int] | None = None) -> list[Standstill]:
+                leave: float = LEAVE_DISTANCE, fed_joints: Sequence[int] | None = None) -> list[Standstill]:
     """Whether the model starts the arm again where its lessons (images (N, T, 3, H, W), joints (N, T, D)) stand
     still: rolled out over each lesson to a waypoint's first step (`feedback`, `fed_joints` as in `rollout`), then that frame
     repeated `steps` more times (its image, and its joints blended with the model's own previous command), as in

@@ -127,6 +127,18 @@ def _named_joints(text: str, flag: str) -> tuple[int, ...]:
     return joints
 
 
+def _joint_input_blend(args: argparse.Namespace) -> tuple[float, tuple[int, ...] | None]:
+    """eval's and stand's --feedback F [--feedback-joints J]: without F, the blend the record beside --model deploys
+    it with (`recorded_blend`), at the record's joints unless J names others; with F, at J (default: every joint)."""
+    from .evaluate import recorded_blend
+
+    joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
+    if args.feedback is not None:
+        return args.feedback, joints
+    feedback, recorded_joints = recorded_blend(args.model)
+    return feedback, recorded_joints if joints is None else joints
+
+
 def _warn_if_recorded_on_another_arm(meta: dict, path: Path) -> None:
     """A dataset from the simulator names the servos it was recorded with; a model trained on another arm's
     demonstrations learns that arm's lag, so say so (other datasets, a real robot's, have no such record)."""
@@ -290,19 +302,12 @@ def _stand(args: argparse.Namespace) -> None:
     from reference.data import load_dataset
     from reference.rollout import LEAVE_DISTANCE, standstills
 
-    from .evaluate import recorded_blend
-
     model, data = load_artifact(args.model).model, load_dataset(args.data)
     _require_fit(model, data, args.data)
     if args.steps < 1:
         raise ValueError(f"--steps: {args.steps} is not positive")
-    joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
-    feedback = args.feedback
-    if feedback is None:  # as hsarnn eval: the record's blend, at its joints unless --feedback-joints names others
-        feedback, recorded_joints = recorded_blend(args.model)
-        joints = recorded_joints if args.feedback_joints is None else joints
-    found = standstills(model, data.image_tensor(), data.joint_tensor(), args.steps, feedback,
-                        fed_joints=None if joints is None else list(joints))
+    feedback, joints = _joint_input_blend(args)
+    found = standstills(model, data.image_tensor(), data.joint_tensor(), args.steps, feedback, fed_joints=joints)
     positions = data.meta.get("positions") or [str(i) for i in range(data.shape[0])]
     at = "" if joints is None else f" at joints {','.join(map(str, joints))} (the others measured)"
     print(f"{model.config.name} on the blend {feedback:g}{at}: steps until a joint is commanded {LEAVE_DISTANCE} of its "
@@ -323,18 +328,14 @@ def _stand(args: argparse.Namespace) -> None:
 
 
 def _eval(args: argparse.Namespace) -> None:
-    from .evaluate import EvalConfig, evaluate, recorded_blend
+    from .evaluate import EvalConfig, evaluate
 
     positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
-    joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
-    feedback = args.feedback
-    if feedback is None:
-        feedback, recorded_joints = recorded_blend(args.model)
-        joints = recorded_joints if args.feedback_joints is None else joints
-        if feedback:
-            print(f"hsarnn eval: note: the joint input blends in {feedback:g} of the model's previous command, as its "
-                  f"record {args.model.with_suffix('.json')} deploys it (--feedback 0 for measured joints only)",
-                  file=sys.stderr)
+    feedback, joints = _joint_input_blend(args)
+    if args.feedback is None and feedback:
+        print(f"hsarnn eval: note: the joint input blends in {feedback:g} of the model's previous command, as its "
+              f"record {args.model.with_suffix('.json')} deploys it (--feedback 0 for measured joints only)",
+              file=sys.stderr)
     config = EvalConfig(speed=args.speed, positions=positions, trials=args.trials, steps=args.steps, seed=args.seed,
                         feedback=feedback, feedback_joints=joints)
     result = evaluate(args.model, args.backend, args.out, config)

@@ -40,15 +40,12 @@ test: setup
 	cargo test --release
 	$(PY) -m pytest
 
-# the shipped HSARNNST's joint input at deployment: the share of its own previous command it trained on
-# (scheduled sampling, models/hsarnnst.json train_config.feedback; README, "The ladder", twelfth sitting)
-HSARNNST_FEEDBACK := 0.5
-
 # Demonstrations in the simulator -> train (quick preset, on the shipped HSARNN's vision, frozen, as the shipped
 # HSARNNST was: only the core trains, which fits 15 minutes on a 2-core CPU without native bfloat16) -> export
 # the artifact -> replay over the recordings -> the same artifact in the Rust engine without Python -> latency
 # against the peers ->
-# the shipped HSARNNST (models/) in closed loop in the simulator at 3x speed at all five positions ->
+# the shipped HSARNNST (models/) in closed loop in the simulator at 3x speed at all five positions, on the joint
+# input blend its record models/hsarnnst.json deploys ->
 # its hand-trajectory spread.
 demo: setup
 	@test -f $(DEMO)/data/joints.npy || $(VENV)/bin/hsarnn collect --out $(DEMO)/data
@@ -58,7 +55,7 @@ demo: setup
 	$(RT) replay --model $(DEMO)/hsarnnst.safetensors --data $(DEMO)/data --mode control > $(DEMO)/rt_replay.txt
 	tail -n 1 $(DEMO)/rt_replay.txt
 	$(VENV)/bin/hsarnn bench --model $(DEMO)/hsarnnst.safetensors --threads 1 --out $(DEMO)/bench
-	$(VENV)/bin/hsarnn eval --model models/hsarnnst.safetensors --speed 3 --trials 2 --feedback $(HSARNNST_FEEDBACK) --out $(DEMO)/eval
+	$(VENV)/bin/hsarnn eval --model models/hsarnnst.safetensors --speed 3 --trials 2 --out $(DEMO)/eval
 	$(VENV)/bin/hsarnn analyze --trajectories $(DEMO)/eval/trajectories --out $(DEMO)/analysis
 
 # The four shipped models (models/*.safetensors, records in models/*.json): the demonstrations, HSARNN's vision

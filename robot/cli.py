@@ -53,11 +53,12 @@ def _train(args: argparse.Namespace) -> None:
     if args.eval_every:
         from reference.train import ClosedLoopCheck
 
-        taught = ",".join(dict.fromkeys(str(p) for p in data.meta.get("positions", []))) or "A,C,E"
+        positions = args.eval_positions or ",".join(dict.fromkeys(str(p) for p in data.meta.get("positions", [])))
+        positions = _check_positions(positions or "A,C,E")  # before training, not at the first check
         speeds = tuple(float(k) for k in args.eval_speeds.split(","))
         check = ClosedLoopCheck(args.eval_every,
-                                lambda artifact: _closed_loop(artifact, taught, speeds, args.eval_trials, args.eval_seed,
-                                                              args.eval_feedback, cfg.feedback_joints))
+                                lambda artifact: _closed_loop(artifact, positions, speeds, args.eval_trials,
+                                                              args.eval_seed, args.eval_feedback, cfg.feedback_joints))
     if int(os.environ.get("RANK", "0")) == 0:
         from reference.record import log_session
 
@@ -108,6 +109,17 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
     metrics["success"] = sum(metrics[f"success_{k:g}x"] for k in speeds) / len(speeds)
     metrics["cups_grasped"] = sum(metrics[f"cups_grasped_{k:g}x"] for k in speeds) / len(speeds)
     return metrics
+
+
+def _check_positions(text: str) -> str:
+    """--eval-positions "A,B" -> "A,B", each one of the scene's."""
+    from .scene import POSITIONS
+
+    positions = [p.strip() for p in text.split(",") if p.strip()]
+    unknown = [p for p in positions if p not in POSITIONS]
+    if unknown or not positions:
+        raise ValueError(f"--eval-positions: {text!r}: each must be one of {', '.join(POSITIONS)}")
+    return ",".join(positions)
 
 
 def _indices(text: str) -> tuple[int, ...]:
@@ -460,6 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every N epochs, run the current weights in the simulator on the dataset's positions (success "
                         "and cups grasped into metrics.jsonl and the figure; best weights as RUN_DIR/best.safetensors)")
     p.add_argument("--eval-speeds", default="1,3", help="speeds of the closed-loop check")
+    p.add_argument("--eval-positions", help="positions of the closed-loop check, e.g. A,B,C,D,E to judge the "
+                   "untaught ones too (default: the dataset's taught positions; best.safetensors by their average)")
     p.add_argument("--eval-trials", type=int, default=2, help="seeded trials per position and speed in the check")
     p.add_argument("--eval-seed", type=int, default=0, help="the check's trial seed (`hsarnn eval --seed`): another "
                    "than the final evaluation's (0) keeps the choice of best weights off the trials that report them")

@@ -28,6 +28,28 @@ def test_train_with_closed_loop_check_logs_success_and_keeps_best(tmp_path):
     assert load_checkpoint(tmp_path / "run")["best"]["epoch"] == 1
 
 
+def test_closed_loop_check_judges_the_positions_it_is_given(tmp_path):
+    data = synthetic_dataset(sequences=1, steps=20, image_size=64, joint_dim=8, seed=1)
+    data.meta["positions"] = ["C"]
+    save_dataset(data, tmp_path / "data")
+    code = main(["train", "--model", "sarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"),
+                 "--preset", "quick", "--epochs", "1", "--eval-every", "1", "--eval-speeds", "3", "--eval-trials", "1",
+                 "--eval-positions", "B, D"])
+    assert code == 0
+    (row,) = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert {k for k in row if k.startswith("closed_loop_success_3x_")} == {"closed_loop_success_3x_B",
+                                                                         "closed_loop_success_3x_D"}
+
+
+def test_an_unknown_check_position_is_refused_before_training(tmp_path, capsys):
+    save_dataset(synthetic_dataset(sequences=1, steps=20, image_size=64, joint_dim=8, seed=1), tmp_path / "data")
+    code = main(["train", "--model", "sarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"),
+                 "--preset", "quick", "--epochs", "1", "--eval-every", "1", "--eval-positions", "B,F"])
+    assert code == 2
+    assert "--eval-positions: 'B,F': each must be one of A, B, C, D, E" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("feedback, joints, flags", [(0.0, None, ["--feedback", "0.0"]),
                                                      (0.5, (7,), ["--feedback", "0.5", "--feedback-joints", "7"]),
                                                      (0.25, None, ["--feedback", "0.25"]),

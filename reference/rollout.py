@@ -82,3 +82,40 @@ def standstills(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, ste
             away = (out.joints[0, w:] - joints[n, w]).abs().amax(-1) > leave
             found.append(Standstill(n, w, int(away.nonzero()[0]) if away.any() else None))
     return found
+
+
+@dataclass
+class Between:
+    first: int  # lesson index
+    second: int  # lesson index
+    share: float  # of the first lesson in the input: share * first + (1 - share) * second
+    followed: float  # the share of the first lesson that the model's predictions follow (`followed_share`)
+
+
+def followed_share(predicted: torch.Tensor, first: torch.Tensor, second: torch.Tensor) -> float:
+    """The s for which s * first + (1 - s) * second is nearest `predicted` (least squares over every step and joint,
+    (T, D) each): 1 follows the first, 0 the second, in between a mix; steps where the two agree weigh nothing."""
+    gap = first - second
+    return float(((predicted - second) * gap).sum() / (gap * gap).sum())
+
+
+@torch.no_grad()
+def between_lessons(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, pairs: Sequence[tuple[int, int]],
+                    shares: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0), steps: int = 60) -> list[Between]:
+    """What the core makes of inputs between two lessons (images (N, T, 3, H, W), joints (N, T, D)): teacher forced
+    from step 0 over their first `steps` steps mixed, share * one + (1 - share) * the other, attention points and
+    joints alike (as `hsarnn train --mix` trains), which share of the first lesson its predicted next joints follow.
+    A core that interpolates follows the share it is given; one that snaps to the nearest lesson follows 0 or 1,
+    which is what its closed loop at an untaught position does (`hsarnn reach`)."""
+    n = joints.shape[0]
+    steps = min(steps, joints.shape[1])
+    points = model.encode_points(images[:, :steps].flatten(0, 1)).reshape(n, steps, -1).to(joints.dtype)
+    found = []
+    for i, j in pairs:
+        for share in shares:
+            mixed_points = torch.lerp(points[j], points[i], share)
+            mixed_joints = torch.lerp(joints[j, :steps], joints[i, :steps], share)
+            out = model.run_core(mixed_points[None], mixed_joints[None])[0]
+            predicted = model.decode_joints(out)[0, :-1]
+            found.append(Between(i, j, float(share), followed_share(predicted, joints[i, 1:steps], joints[j, 1:steps])))
+    return found

@@ -339,6 +339,46 @@ def _stand(args: argparse.Namespace) -> None:
                                              "departure": f.departure} for f in found]}, indent=2) + "\n")
 
 
+def _between(args: argparse.Namespace) -> None:
+    from reference.artifact import load_artifact
+    from reference.data import load_dataset
+    from reference.rollout import between_lessons
+    from reference.train import nearest_lessons
+
+    model, data = load_artifact(args.model).model.eval(), load_dataset(args.data)
+    _require_fit(model, data, args.data)
+    if args.steps < 2:
+        raise ValueError(f"--steps: {args.steps} is fewer than two")
+    positions = [str(p) for p in data.meta.get("positions") or range(data.shape[0])]
+    joints = data.joint_tensor()
+    if args.pairs:
+        pairs = []
+        for pair in args.pairs.split(","):
+            names = pair.strip().split(":")
+            if len(names) != 2 or any(name not in positions for name in names) or names[0] == names[1]:
+                raise ValueError(f"--pairs: {pair.strip()!r} is not two of the lessons {', '.join(positions)} as X:Y")
+            pairs.append((positions.index(names[0]), positions.index(names[1])))
+    else:
+        near = nearest_lessons(joints)
+        pairs = [(i, j) for i in range(len(near)) for j in range(i + 1, len(near)) if near[i, j] or near[j, i]]
+    shares = [float(s) for s in args.shares.split(",")]
+    if any(not 0.0 <= s <= 1.0 for s in shares):
+        raise ValueError(f"--shares: {args.shares!r}: each must be in [0, 1]")
+    found = between_lessons(model, data.image_tensor(), joints, pairs, shares, args.steps)
+    print(f"{model.config.name}, teacher forced over the first {args.steps} steps of two lessons mixed (share x the "
+          "first + the rest x the second, points and joints): the share of the first its predictions follow")
+    print("| lessons | " + " | ".join(f"share {s:g}" for s in shares) + " |")
+    print("|---|" + "---|" * len(shares))
+    for i, j in pairs:
+        row = [b.followed for b in found if (b.first, b.second) == (i, j)]
+        print(f"| {positions[i]}:{positions[j]} | " + " | ".join(f"{f:.2f}" for f in row) + " |")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"model": model.config.name, "steps": args.steps, "between": [
+            {"first": positions[b.first], "second": positions[b.second], "share": b.share, "followed": b.followed}
+            for b in found]}, indent=2) + "\n")
+
+
 def _eval(args: argparse.Namespace) -> None:
     from .evaluate import EvalConfig, evaluate
 
@@ -521,6 +561,18 @@ def build_parser() -> argparse.ArgumentParser:
                    "the record's with its blend)")
     p.add_argument("--out", type=Path, help="also write the findings to this JSON file")
     p.set_defaults(func=_stand)
+
+    p = sub.add_parser("between", help="teacher forced on two lessons mixed, which share of each the model "
+                       "follows: a core that interpolates follows the mix, one that snaps to its nearest lesson 0 or 1 "
+                       "(why it fails at an untaught position; no simulator)")
+    p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
+    p.add_argument("--data", required=True, type=Path, help="its lessons")
+    p.add_argument("--pairs", help="lessons to mix by position, e.g. A:C,C:E (default: each lesson and its nearest "
+                   "ones, as train --mix pairs them)")
+    p.add_argument("--shares", default="0,0.25,0.5,0.75,1", help="shares of the first lesson in the input")
+    p.add_argument("--steps", type=int, default=60, help="steps from the start (the first grasp is at step 31)")
+    p.add_argument("--out", type=Path, help="also write the findings to this JSON file")
+    p.set_defaults(func=_between)
 
     p = sub.add_parser("bench", help="per-step latency: PyTorch eager, TorchScript, ONNX Runtime and the Rust engine")
     p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")

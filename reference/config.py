@@ -215,6 +215,11 @@ class TrainConfig:
     # (reference.train.nearest_lessons). It assumes lessons whose phases share their timing (the scripted
     # teacher's do, to a step) and points that move linearly with the objects (0: none, as EIPL).
     mix: float = 0.0
+    # The fingers' (the last joint's) ST target width in training, where the arm's is the model's st_sigma (0: the
+    # same for every joint). The arm wants wide targets: a head whose logits stay quadratic between its lessons'
+    # values moves its peak between them as its state moves (interpolates); the fingers act open or closed, and
+    # under wide targets the argmax waits at the grasp for good (README, "The ladder", twenty-seventh sitting).
+    finger_st_sigma: float = 0.0
     # An artifact (.safetensors) whose position encoder, image encoder and image decoder the run starts from and
     # keeps frozen from epoch 0: the core and heads train alone on its attention points ('': the model's own vision,
     # trained). Vision does not depend on the joint head, so an ST model can borrow an MSE model's.
@@ -286,6 +291,8 @@ class TrainConfig:
                              f"{self.hold_steps} is not positive")
         if self.hold_at_rest and not self.hold:
             raise ValueError("TrainConfig.hold_at_rest: it places hold's pause, so it needs hold > 0")
+        if self.finger_st_sigma < 0:
+            raise ValueError(f"TrainConfig.finger_st_sigma: {self.finger_st_sigma} is negative")
         if self.action_weight <= 0:
             raise ValueError(f"TrainConfig.action_weight: {self.action_weight} is not positive")
         if self.finger_stall < 0:

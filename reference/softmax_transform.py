@@ -30,6 +30,11 @@ class SoftmaxTransform(nn.Module):
         # bins within that band of the value, which is a seventh of the bins at the defaults
         self.band = min(bins, 2 * math.ceil(8.0 * sigma / self.bin_width) + 1)
 
+    def widen(self, widths: torch.Tensor) -> None:
+        """A target width per joint, (D,), in place of the one sigma (training only: no weight depends on it)."""
+        self.sigma = widths[:, None]
+        self.band = min(self.bins, 2 * math.ceil(8.0 * float(widths.max()) / self.bin_width) + 1)
+
     def centres(self, like: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
         """Bin centres low + (i + 0.5) * width, of every bin or of the bins at `index`, in the working dtype."""
         if index is None:

@@ -30,9 +30,10 @@ def _train(args: argparse.Namespace) -> None:
     _warn_if_recorded_on_another_arm(data.meta, args.data)
     _, _, joint_dim = data.shape
     config = named_config(args.model, joint_dim=joint_dim, image_size=data.image_size)
+    for flag, value in (("--st-sigma", args.st_sigma), ("--finger-st-sigma", args.finger_st_sigma)):
+        if value is not None and config.joint_head != "softmax":
+            raise ValueError(f"{flag}: {args.model} has no Softmax Transformation (only sarnnst and hsarnnst do)")
     if args.st_sigma is not None:
-        if config.joint_head != "softmax":
-            raise ValueError(f"--st-sigma: {args.model} has no Softmax Transformation (only sarnnst and hsarnnst do)")
         config = dataclasses.replace(config, st_sigma=args.st_sigma)
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
                  joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
@@ -45,7 +46,7 @@ def _train(args: argparse.Namespace) -> None:
                  ignored_points=None if args.ignore_points is None else _indices(args.ignore_points),
                  finger_stall=args.finger_stall,
                  hold=args.hold, hold_steps=args.hold_steps, hold_at_rest=args.hold_at_rest or None,
-                 action_weight=args.action_weight,
+                 action_weight=args.action_weight, finger_st_sigma=args.finger_st_sigma,
                  joint_shift_joints=None if args.shift_joints is None else _named_joints(args.shift_joints, "--shift-joints"),
                  checkpoint_every=args.checkpoint_every, lr_decay_start=args.lr_decay_start,
                  lr_decay_epochs=args.lr_decay_epochs, lr_final_factor=args.lr_final_factor)
@@ -459,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "with a fresh optimiser: a fine-tune; with --vision-from, the vision is then the donor's")
     p.add_argument("--st-sigma", type=float, help="the Softmax Transformation's target width, normalised joint units "
                    "(default 0.01, about 18 bins; ST models only); no weight depends on it, so --init-from may change it")
+    p.add_argument("--finger-st-sigma", type=float, help="the fingers' (last joint's) target width, where --st-sigma "
+                   "is then the arm's: wide arm targets interpolate between lessons, the fingers act open or closed "
+                   "(default: --st-sigma's)")
     p.add_argument("--ema", type=float, help="decay per update of a moving average of the weights, which the checks, "
                    "best.safetensors and an exported checkpoint then use (0: none, the default)")
     p.add_argument("--point-shift", type=float, help="while the vision is frozen, move each window's attention points "

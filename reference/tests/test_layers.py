@@ -106,3 +106,23 @@ def test_softmax_transform_loss_is_the_dense_kl(bins, sigma):
     (banded_grad,) = torch.autograd.grad(banded, logits)
     assert banded.item() == pytest.approx(dense.item(), rel=1e-12, abs=1e-12)
     torch.testing.assert_close(banded_grad, dense_grad, rtol=0, atol=1e-13)
+
+
+def test_softmax_transform_widened_per_joint_is_each_joint_s_own_gaussian_kl():
+    """TrainConfig.finger_st_sigma: a width per joint; the banded loss is then, joint by joint, the dense KL against
+    a Gaussian of that joint's width (written out here, not through target_logits)."""
+    transform = SoftmaxTransform(bins=2000, margin=0.05, sigma=0.01)
+    widths = torch.tensor([0.05] * 7 + [0.01], dtype=torch.float64)
+    transform.widen(widths)
+    assert transform.band == 2 * math.ceil(8 * 0.05 / transform.bin_width) + 1
+    torch.manual_seed(1)
+    values = torch.rand(5, 8, dtype=torch.float64)
+    logits = (3.0 * torch.randn(5, 8, 2000, dtype=torch.float64)).requires_grad_(True)
+    centres = -0.05 + (torch.arange(2000, dtype=torch.float64) + 0.5) * (1.1 / 2000)
+    log_target = torch.log_softmax(-((centres - values[..., None]) / widths[:, None]) ** 2 / 2, dim=-1)
+    dense = (log_target.exp() * (log_target - torch.log_softmax(logits, dim=-1))).sum(-1).mean()
+    banded = transform.loss(logits, values)
+    assert banded.item() == pytest.approx(dense.item(), rel=1e-10)
+    (dense_grad,) = torch.autograd.grad(dense, logits)
+    (banded_grad,) = torch.autograd.grad(transform.loss(logits, values), logits)
+    torch.testing.assert_close(banded_grad, dense_grad, rtol=0, atol=1e-12)

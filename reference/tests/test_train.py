@@ -476,6 +476,21 @@ def test_cli_loss_weight_and_joint_shift_reach_the_run_record(tiny_data, tmp_pat
     assert (recorded["point_loss_weight"], recorded["joint_shift"], recorded["joint_shift_joints"]) == (0.01, 0.1, [7])
 
 
+def test_finger_st_sigma_widens_the_arm_s_targets_only_and_reaches_the_record(tiny_data, tmp_path):
+    from reference.data import save_dataset
+
+    save_dataset(tiny_data, tmp_path / "data")
+    runs = {}
+    for name, flags in (("one", ["--st-sigma", "0.05"]), ("two", ["--st-sigma", "0.05", "--finger-st-sigma", "0.01"])):
+        assert main(["train", "--model", "sarnnst", "--data", str(tmp_path / "data"), "--out", str(tmp_path / name),
+                     "--epochs", "1", *flags]) == 0
+        runs[name] = json.loads((tmp_path / name / "run.json").read_text())
+        runs[name]["joint_loss"] = json.loads((tmp_path / name / "metrics.jsonl").read_text().splitlines()[-1])["joint_loss"]
+    assert runs["two"]["train"]["finger_st_sigma"] == 0.01 and runs["one"]["train"]["finger_st_sigma"] == 0.0
+    assert runs["two"]["model"]["st_sigma"] == 0.05  # the artifact's width stays one number: the arm's
+    assert runs["one"]["joint_loss"] != runs["two"]["joint_loss"]
+
+
 @pytest.mark.parametrize("flags", [["--feedback", "1", "--feedback-joints", ""], ["--joint-shift", "0.1", "--shift-joints", ""]])
 def test_cli_joint_lists_must_name_one(tiny_data, tmp_path, capsys, flags):
     from reference.data import save_dataset

@@ -79,10 +79,11 @@ def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(
     assert metrics["success"] == 0.5 and metrics["cups_grasped"] == 2.0 and metrics["success_1x_A"] == 0.5
 
 
-def test_st_sigma_is_refused_for_a_model_without_the_softmax_transformation(tmp_path, capsys):
+@pytest.mark.parametrize("flag", ["--st-sigma", "--finger-st-sigma"])
+def test_st_sigma_is_refused_for_a_model_without_the_softmax_transformation(tmp_path, capsys, flag):
     save_dataset(synthetic_dataset(sequences=1, steps=20, image_size=64, joint_dim=8, seed=1), tmp_path / "data")
     code = main(["train", "--model", "hsarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"),
-                 "--preset", "quick", "--epochs", "1", "--st-sigma", "0.005"])
+                 "--preset", "quick", "--epochs", "1", flag, "0.005"])
     assert code == 2
-    assert "--st-sigma: hsarnn has no Softmax Transformation" in capsys.readouterr().err
+    assert f"{flag}: hsarnn has no Softmax Transformation" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()

@@ -373,9 +373,13 @@ def _between(args: argparse.Namespace) -> None:
     for i, j in pairs:
         row = [b.followed for b in found if (b.first, b.second) == (i, j)]
         print(f"| {positions[i]}:{positions[j]} | " + " | ".join(f"{f:.2f}" for f in row) + " |")
+    inner = [abs(b.followed - b.share) for b in found if 0.0 < b.share < 1.0]
+    gap = sum(inner) / len(inner) if inner else None
+    if gap is not None:
+        print(f"mean |followed - share| over the shares strictly between 0 and 1: {gap:.2f} (0: it interpolates)")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"model": model.config.name, "steps": args.steps, "between": [
+        args.out.write_text(json.dumps({"model": model.config.name, "steps": args.steps, "gap": gap, "between": [
             {"first": positions[b.first], "second": positions[b.second], "share": b.share, "followed": b.followed}
             for b in found]}, indent=2) + "\n")
 

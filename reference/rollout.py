@@ -101,12 +101,16 @@ def followed_share(predicted: torch.Tensor, first: torch.Tensor, second: torch.T
 
 @torch.no_grad()
 def between_lessons(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, pairs: Sequence[tuple[int, int]],
-                    shares: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0), steps: int = 60) -> list[Between]:
+                    shares: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0), steps: int = 60,
+                    feedback: float = 0.0) -> list[Between]:
     """What the core makes of inputs between two lessons (images (N, T, 3, H, W), joints (N, T, D)): teacher forced
     from step 0 over their first `steps` steps mixed, share * one + (1 - share) * the other, attention points and
     joints alike (as `hsarnn train --mix` trains), which share of the first lesson its predicted next joints follow.
     A core that interpolates follows the share it is given; one that snaps to the nearest lesson follows 0 or 1,
-    which is what its closed loop at an untaught position does (`hsarnn reach`)."""
+    which is what its closed loop at an untaught position does (`hsarnn reach`). `feedback` blends the model's own
+    previous prediction into the joint input, as `run_core` does; at 1 the joints are its own after step 0 and the
+    points alone steer it, nearer a closed loop than teacher forcing, in which following the joint input
+    interpolates by itself."""
     n = joints.shape[0]
     steps = min(steps, joints.shape[1])
     points = model.encode_points(images[:, :steps].flatten(0, 1)).reshape(n, steps, -1).to(joints.dtype)
@@ -115,7 +119,7 @@ def between_lessons(model: DPLModel, images: torch.Tensor, joints: torch.Tensor,
         for share in shares:
             mixed_points = torch.lerp(points[j], points[i], share)
             mixed_joints = torch.lerp(joints[j, :steps], joints[i, :steps], share)
-            out = model.run_core(mixed_points[None], mixed_joints[None])[0]
+            out = model.run_core(mixed_points[None], mixed_joints[None], feedback=feedback)[0]
             predicted = model.decode_joints(out)[0, :-1]
             found.append(Between(i, j, float(share), followed_share(predicted, joints[i, 1:steps], joints[j, 1:steps])))
     return found

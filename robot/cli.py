@@ -365,9 +365,12 @@ def _between(args: argparse.Namespace) -> None:
     shares = [float(s) for s in args.shares.split(",")]
     if any(not 0.0 <= s <= 1.0 for s in shares):
         raise ValueError(f"--shares: {args.shares!r}: each must be in [0, 1]")
-    found = between_lessons(model, data.image_tensor(), joints, pairs, shares, args.steps)
-    print(f"{model.config.name}, teacher forced over the first {args.steps} steps of two lessons mixed (share x the "
-          "first + the rest x the second, points and joints): the share of the first its predictions follow")
+    if not 0.0 <= args.feedback <= 1.0:
+        raise ValueError(f"--feedback: {args.feedback} is not in [0, 1]")
+    found = between_lessons(model, data.image_tensor(), joints, pairs, shares, args.steps, args.feedback)
+    how = "teacher forced" if not args.feedback else f"on {args.feedback:g} of its own predictions as joint input"
+    print(f"{model.config.name}, {how} over the first {args.steps} steps of two lessons mixed (share x the first + "
+          "the rest x the second, points and joints): the share of the first its predictions follow")
     print("| lessons | " + " | ".join(f"share {s:g}" for s in shares) + " |")
     print("|---|" + "---|" * len(shares))
     for i, j in pairs:
@@ -379,7 +382,8 @@ def _between(args: argparse.Namespace) -> None:
         print(f"mean |followed - share| over the shares strictly between 0 and 1: {gap:.2f} (0: it interpolates)")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"model": model.config.name, "steps": args.steps, "gap": gap, "between": [
+        args.out.write_text(json.dumps({"model": model.config.name, "steps": args.steps, "feedback": args.feedback,
+                                        "gap": gap, "between": [
             {"first": positions[b.first], "second": positions[b.second], "share": b.share, "followed": b.followed}
             for b in found]}, indent=2) + "\n")
 
@@ -579,6 +583,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "ones, as train --mix pairs them)")
     p.add_argument("--shares", default="0,0.25,0.5,0.75,1", help="shares of the first lesson in the input")
     p.add_argument("--steps", type=int, default=60, help="steps from the start (the first grasp is at step 31)")
+    p.add_argument("--feedback", type=float, default=1.0, help="share of its own previous prediction in the joint "
+                   "input (1, the default: its own joints after step 0, the points alone steering it, as near a "
+                   "closed loop as the lessons allow; 0: teacher forced, where following the joints interpolates)")
     p.add_argument("--out", type=Path, help="also write the findings to this JSON file")
     p.set_defaults(func=_between)
 

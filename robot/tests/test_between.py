@@ -41,7 +41,7 @@ class Oracle:
     def encode_points(self, frames: torch.Tensor) -> torch.Tensor:
         return frames.mean(dim=(1, 2, 3))[:, None]
 
-    def run_core(self, points: torch.Tensor, joints: torch.Tensor):
+    def run_core(self, points: torch.Tensor, joints: torch.Tensor, feedback: float = 0.0):
         first, second = self.brightness
         share = (points[0, 0, 0] - second) / (first - second)
         share = share.round() if self.snap else share
@@ -73,12 +73,19 @@ def test_between_writes_what_between_lessons_finds_for_the_pairs_named(tmp_path,
                  "--pairs", "A:C,E:C", "--shares", "0,0.5,1", "--steps", "12", "--out", str(tmp_path / "b.json")]) == 0
     written = json.loads((tmp_path / "b.json").read_text())
     model = load_artifact(tmp_path / "m.safetensors").model.eval()
-    expected = between_lessons(model, data.image_tensor(), data.joint_tensor(), [(0, 1), (2, 1)], (0.0, 0.5, 1.0), 12)
+    expected = between_lessons(model, data.image_tensor(), data.joint_tensor(), [(0, 1), (2, 1)], (0.0, 0.5, 1.0), 12,
+                               feedback=1.0)  # the command's default: its own joints after step 0
+    assert written["feedback"] == 1.0
     assert [(b["first"], b["second"], b["share"]) for b in written["between"]] == \
         [(f, s, share) for f, s in (("A", "C"), ("E", "C")) for share in (0.0, 0.5, 1.0)]
     assert [b["followed"] for b in written["between"]] == pytest.approx([b.followed for b in expected])
     assert written["gap"] == pytest.approx((abs(expected[1].followed - 0.5) + abs(expected[4].followed - 0.5)) / 2)
     assert "| A:C |" in capsys.readouterr().out
+    assert main(["between", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"),
+                 "--pairs", "A:C", "--shares", "0.5", "--steps", "12", "--feedback", "0", "--out", str(tmp_path / "t.json")]) == 0
+    forced = between_lessons(model, data.image_tensor(), data.joint_tensor(), [(0, 1)], (0.5,), 12)
+    assert json.loads((tmp_path / "t.json").read_text())["between"][0]["followed"] == pytest.approx(forced[0].followed)
+    assert forced[0].followed != pytest.approx(expected[1].followed)  # the feedback reaches the core
 
     assert main(["between", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"),
                  "--pairs", "A:B"]) == 2

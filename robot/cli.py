@@ -376,14 +376,19 @@ def _between(args: argparse.Namespace) -> None:
     for i, j in pairs:
         row = [b.followed for b in found if (b.first, b.second) == (i, j)]
         print(f"| {positions[i]}:{positions[j]} | " + " | ".join(f"{f:.2f}" for f in row) + " |")
-    inner = [abs(b.followed - b.share) for b in found if 0.0 < b.share < 1.0]
-    gap = sum(inner) / len(inner) if inner else None
+    def mean_gap(shares_in) -> float | None:
+        gaps = [abs(b.followed - b.share) for b in found if shares_in(b.share)]
+        return sum(gaps) / len(gaps) if gaps else None
+
+    gap, gap_ends = mean_gap(lambda s: 0.0 < s < 1.0), mean_gap(lambda s: s in (0.0, 1.0))
     if gap is not None:
         print(f"mean |followed - share| over the shares strictly between 0 and 1: {gap:.2f} (0: it interpolates)")
+    if gap_ends is not None:  # a core that follows neither lesson may look as if it interpolated
+        print(f"mean |followed - share| at the lessons themselves (0 and 1): {gap_ends:.2f} (0: it follows them)")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"model": model.config.name, "steps": args.steps, "feedback": args.feedback,
-                                        "gap": gap, "between": [
+                                        "gap": gap, "gap_ends": gap_ends, "between": [
             {"first": positions[b.first], "second": positions[b.second], "share": b.share, "followed": b.followed}
             for b in found]}, indent=2) + "\n")
 

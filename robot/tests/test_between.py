@@ -80,6 +80,8 @@ def test_between_writes_what_between_lessons_finds_for_the_pairs_named(tmp_path,
         [(f, s, share) for f, s in (("A", "C"), ("E", "C")) for share in (0.0, 0.5, 1.0)]
     assert [b["followed"] for b in written["between"]] == pytest.approx([b.followed for b in expected])
     assert written["gap"] == pytest.approx((abs(expected[1].followed - 0.5) + abs(expected[4].followed - 0.5)) / 2)
+    ends = [abs(b.followed - b.share) for b in expected if b.share in (0.0, 1.0)]
+    assert written["gap_ends"] == pytest.approx(sum(ends) / 4)
     assert "| A:C |" in capsys.readouterr().out
     assert main(["between", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"),
                  "--pairs", "A:C", "--shares", "0.5", "--steps", "12", "--feedback", "0", "--out", str(tmp_path / "t.json")]) == 0

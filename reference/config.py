@@ -216,9 +216,9 @@ class TrainConfig:
     # teacher's do, to a step) and points that move linearly with the objects (0: none, as EIPL).
     mix: float = 0.0
     # The fingers' (the last joint's) ST target width in training, where the arm's is the model's st_sigma (0: the
-    # same for every joint). The arm wants wide targets: a head whose logits stay quadratic between its lessons'
-    # values moves its peak between them as its state moves (interpolates); the fingers act open or closed, and
-    # under wide targets the argmax waits at the grasp for good (README, "The ladder", twenty-seventh sitting).
+    # same for every joint). Wide arm targets let the core interpolate between its lessons when teacher forced; the
+    # fingers act open or closed, and under wide targets their argmax waits at the grasp for good (README, "The
+    # ladder", twenty-seventh sitting, where the wide arm's argmax also jumped in closed loop).
     finger_st_sigma: float = 0.0
     # An artifact (.safetensors) whose position encoder, image encoder and image decoder the run starts from and
     # keeps frozen from epoch 0: the core and heads train alone on its attention points ('': the model's own vision,

@@ -376,6 +376,7 @@ def _between(args: argparse.Namespace) -> None:
     for i, j in pairs:
         row = [b.followed for b in found if (b.first, b.second) == (i, j)]
         print(f"| {positions[i]}:{positions[j]} | " + " | ".join(f"{f:.2f}" for f in row) + " |")
+
     def mean_gap(shares_in) -> float | None:
         gaps = [abs(b.followed - b.share) for b in found if shares_in(b.share)]
         return sum(gaps) / len(gaps) if gaps else None

@@ -103,8 +103,8 @@ def followed_share(predicted: torch.Tensor, first: torch.Tensor, second: torch.T
 def between_lessons(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, pairs: Sequence[tuple[int, int]],
                     shares: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0), steps: int = 60,
                     feedback: float = 0.0) -> list[Between]:
-    """What the core makes of inputs between two lessons (images (N, T, 3, H, W), joints (N, T, D)): teacher forced
-    from step 0 over their first `steps` steps mixed, share * one + (1 - share) * the other, attention points and
+    """What the core makes of inputs between two lessons (images (N, T, 3, H, W), joints (N, T, D)): run from step 0
+    (teacher forced unless `feedback`) over their first `steps` steps mixed, share * one + (1 - share) * the other, attention points and
     joints alike (as `hsarnn train --mix` trains), which share of the first lesson its predicted next joints follow.
     A core that interpolates follows the share it is given; one that snaps to the nearest lesson follows 0 or 1,
     which is what its closed loop at an untaught position does (`hsarnn reach`). `feedback` blends the model's own

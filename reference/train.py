@@ -512,8 +512,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         if model.softmax_transform is None:
             raise ValueError(f"TrainConfig.finger_st_sigma: {model_config.name} has no Softmax Transformation")
         widths = torch.full((model_config.joint_dim,), model_config.st_sigma)
-        model.softmax_transform.widen(widths.index_fill_(0, torch.tensor([model_config.joint_dim - 1]),
-                                                         cfg.finger_st_sigma))
+        widths[-1] = cfg.finger_st_sigma
+        model.softmax_transform.widen(widths)
     if cfg.init == "eipl":
         eipl_init(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=cfg.adam_eps)

@@ -580,8 +580,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="also write the findings to this JSON file")
     p.set_defaults(func=_stand)
 
-    p = sub.add_parser("between", help="teacher forced on two lessons mixed, which share of each the model "
-                       "follows: a core that interpolates follows the mix, one that snaps to its nearest lesson 0 or 1 "
+    p = sub.add_parser("between", help="on two lessons mixed (its own predictions as joint input, or teacher "
+                       "forced), which share of each the model follows: a core that interpolates follows the mix, one that snaps to its nearest lesson 0 or 1 "
                        "(why it fails at an untaught position; no simulator)")
     p.add_argument("--model", required=True, type=Path, help="model artifact (.safetensors)")
     p.add_argument("--data", required=True, type=Path, help="its lessons")

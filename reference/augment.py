@@ -155,14 +155,15 @@ def dropped_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator)
     return torch.where(hit, noise, points.reshape(b, t, c // 2, 2)).reshape(b, t, c)
 
 
-def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor,
-                  partner_joints: torch.Tensor, share: float, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor, partner_joints: torch.Tensor,
+                  share: float, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """(B, T, 2k) points and (B, T, D) joints of B windows, each with probability `share` replaced by
     lambda * itself + (1 - lambda) * its partner window (the same steps of another lesson), lambda ~ U(0, 1) per
-    window (TrainConfig.mix)."""
-    if not share:
-        return points, joints
+    window (TrainConfig.mix); with the (B,) bool of the windows mixed."""
     b = points.shape[0]
+    if not share:
+        return points, joints, torch.zeros(b, dtype=torch.bool)
     weight = torch.rand(b, generator=gen)
-    weight = torch.where(torch.rand(b, generator=gen) < share, weight, torch.ones(b))[:, None, None]
-    return (weight * points + (1 - weight) * partner_points, weight * joints + (1 - weight) * partner_joints)
+    mixed = torch.rand(b, generator=gen) < share
+    weight = torch.where(mixed, weight, torch.ones(b))[:, None, None]
+    return (weight * points + (1 - weight) * partner_points, weight * joints + (1 - weight) * partner_joints, mixed)

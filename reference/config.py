@@ -215,6 +215,11 @@ class TrainConfig:
     # (reference.train.nearest_lessons). It assumes lessons whose phases share their timing (the scripted
     # teacher's do, to a step) and points that move linearly with the objects (0: none, as EIPL).
     mix: float = 0.0
+    # The share of the model's own prediction in the joint input of the mixed windows (None: the run's `feedback`).
+    # In closed loop the joints come from the model itself, and a core that interpolates on mixed inputs when
+    # teacher forced still snapped to its nearest lesson on its own joints (README, "The ladder", twenty-seventh
+    # sitting); at 1 the mixed windows are learnt as the closed loop runs them, so the points must carry the share.
+    mix_feedback: float | None = None
     # The fingers' (the last joint's) ST target width in training, where the arm's is the model's st_sigma (0: the
     # same for every joint). Wide arm targets let the core interpolate between its lessons when teacher forced; the
     # fingers act open or closed, and under wide targets their argmax waits at the grasp for good (README, "The
@@ -270,6 +275,9 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.feedback: {self.feedback} is not in [0, 1] (or a negative ramp or start)")
         if not 0.0 <= self.mix <= 1.0:
             raise ValueError(f"TrainConfig.mix: {self.mix} is not a share in [0, 1]")
+        if self.mix_feedback is not None and not (self.mix and 0.0 <= self.mix_feedback <= 1.0):
+            raise ValueError(f"TrainConfig.mix_feedback: {self.mix_feedback} is not a share in [0, 1] "
+                             f"or there is no mix (mix {self.mix})")
         if self.mix and not (self.vision_from or self.freeze_vision_after):
             raise ValueError("TrainConfig.mix: mixes cached attention points, so it needs a frozen vision "
                              "(vision_from or freeze_vision_after)")

@@ -265,6 +265,13 @@ def nearest_lessons(joints: torch.Tensor, within: float = 1.5) -> torch.Tensor:
     return distance <= within * distance.min(dim=1, keepdim=True).values
 
 
+def mixed_window_feedback(feedback: float | torch.Tensor, mixed: torch.Tensor, share: float, dim: int) -> torch.Tensor:
+    """(B, D) feedback shares: `share` for every joint of the mixed windows (TrainConfig.mix_feedback), the run's
+    `feedback` (a share, or one per joint) for the others."""
+    others = torch.as_tensor(feedback, dtype=torch.float32).cpu().expand(len(mixed), dim)
+    return torch.where(mixed[:, None], torch.tensor(share), others)
+
+
 def mix_partners(neighbours: torch.Tensor, sequences: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
     """One partner per window, drawn uniformly among its lesson's neighbours."""
     picks = []
@@ -647,10 +654,13 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             if frozen:
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
+                window_feedback = feedback
                 if cfg.mix:
                     partners = mix_partners(neighbours, sequences, gen)
-                    points, joints = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
-                                                   joints_all[partners[:, None], span], cfg.mix, gen)
+                    points, joints, mixed = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
+                                                          joints_all[partners[:, None], span], cfg.mix, gen)
+                    if cfg.mix_feedback is not None:
+                        window_feedback = mixed_window_feedback(feedback, mixed, cfg.mix_feedback, d).to(device)
                 points = shifted_points(points, cfg, gen)
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
                 if window_targets is not None:
@@ -663,7 +673,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 if warm:
                     with torch.no_grad():
                         state = model.run_core(x_points[:, :warm], x_joints[:, :warm], heads=False)[2]
-                joint_out, dec_points, _ = model.run_core(x_points[:, warm:], x_joints[:, warm:], state, feedback)
+                joint_out, dec_points, _ = model.run_core(x_points[:, warm:], x_joints[:, warm:], state, window_feedback)
                 parts = {"image_loss": torch.zeros(()),
                          **core_losses(model, joint_out, dec_points, points[:, warm:], joints, commanded,
                                        cfg.action_weight)}

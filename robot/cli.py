@@ -41,6 +41,7 @@ def _train(args: argparse.Namespace) -> None:
                  feedback_joints=None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints"),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
+                 mix_feedback=args.mix_feedback,
                  point_glitch=args.point_glitch, point_drop=args.point_drop, point_loss_weight=args.point_loss_weight,
                  joint_shift=args.joint_shift,
                  ignored_points=None if args.ignore_points is None else _indices(args.ignore_points),
@@ -493,6 +494,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "lambda * one + (1 - lambda) * one of its nearest with lambda ~ U(0, 1), points and joints alike, to "
                    "show the core what lies between its taught positions (0: none, the default; the lessons must "
                    "share timing)")
+    p.add_argument("--mix-feedback", type=float, help="with --mix, the share of the model's own prediction in the "
+                   "joint input of the mixed windows, as the closed loop feeds its own joints (default: --feedback)")
     p.add_argument("--joint-shift", type=float, help="move each window's input joints by a constant N(0, S) per joint "
                    "([0, 1] scale; targets clean), so that no move is timed by a reading that is off for a while (0: "
                    "none, the default)")

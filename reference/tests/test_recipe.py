@@ -13,7 +13,7 @@ from reference.augment import (augment, dropped_points, glitched_points, graysca
                                random_erasing, shift_hue, shifted_joints, shifted_points, stalled_fingers)
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init, joint_mask
-from reference.train import ignore_points, load_checkpoint, train
+from reference.train import ignore_points, load_checkpoint, mixed_window_feedback, train
 
 NONE = dict(erasing_p=0.0, brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0, image_noise_std=0.0, joint_noise_std=0.0)
 
@@ -109,23 +109,36 @@ def test_a_lesson_mix_is_one_convex_combination_per_window_of_points_and_joints_
     points, joints = torch.rand(400, 50, 10, generator=data), torch.rand(400, 50, 8, generator=data)
     partner_points, partner_joints = torch.rand(400, 50, 10, generator=data), torch.rand(400, 50, 8, generator=data)
     gen = torch.Generator().manual_seed(0)
-    mixed_points, mixed_joints = mixed_lessons(points, joints, partner_points, partner_joints, 0.5, gen)
+    mixed_points, mixed_joints, mixed = mixed_lessons(points, joints, partner_points, partner_joints, 0.5, gen)
     # each window's weight, solved by least squares from its points, must explain every value of the window
     apart = points - partner_points
     weight = (((mixed_points - partner_points) * apart).sum(dim=(1, 2)) / (apart ** 2).sum(dim=(1, 2)))[:, None, None]
     assert torch.allclose(mixed_points, weight * points + (1 - weight) * partner_points, atol=1e-4)
     assert torch.allclose(mixed_joints, weight * joints + (1 - weight) * partner_joints, atol=1e-4)
     kept = torch.isclose(weight.flatten(), torch.ones(400), atol=1e-5)
+    assert torch.equal(mixed, ~kept)  # the windows it says it mixed are those that changed
     assert 0.4 < kept.float().mean().item() < 0.6  # about half the windows are left alone
     assert weight[~kept].min().item() >= -1e-4 and weight[~kept].max().item() <= 1 + 1e-4
     assert weight[~kept].std().item() == pytest.approx((1 / 12) ** 0.5, rel=0.15)  # lambda ~ U(0, 1)
     # without a mix nothing changes and the generator is not drawn from, so earlier runs stay bit-identical
     before = gen.get_state()
-    assert mixed_lessons(points, joints, partner_points, partner_joints, 0.0, gen) == (points, joints)
+    same_points, same_joints, none = mixed_lessons(points, joints, partner_points, partner_joints, 0.0, gen)
+    assert same_points is points and same_joints is joints and not none.any()
     assert torch.equal(gen.get_state(), before)
 
 
-@pytest.mark.parametrize("fields, message", [({"mix": 1.5}, "share"), ({"mix": 0.5}, "frozen vision")])
+def test_mixed_windows_get_their_own_feedback_share_and_the_others_keep_the_runs():
+    mixed = torch.tensor([True, False, True])
+    shares = mixed_window_feedback(0.5, mixed, 1.0, 4)
+    assert torch.equal(shares, torch.tensor([[1.0] * 4, [0.5] * 4, [1.0] * 4]))
+    per_joint = mixed_window_feedback(torch.tensor([0.0, 0.0, 0.0, 0.5]), mixed, 0.75, 4)  # --feedback-joints
+    assert torch.equal(per_joint[1], torch.tensor([0.0, 0.0, 0.0, 0.5]))
+    assert torch.equal(per_joint[0], torch.full((4,), 0.75))
+
+
+@pytest.mark.parametrize("fields, message", [({"mix": 1.5}, "share"), ({"mix": 0.5}, "frozen vision"),
+                                             ({"mix_feedback": 1.0}, "no mix"),
+                                             ({"mix": 0.5, "mix_feedback": 1.5, "freeze_vision_after": 1}, "share")])
 def test_a_lesson_mix_must_be_a_share_and_needs_frozen_vision(fields, message):
     with pytest.raises(ValueError, match=message):
         TrainConfig(**fields)

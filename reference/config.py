@@ -220,6 +220,10 @@ class TrainConfig:
     # teacher forced still snapped to its nearest lesson on its own joints (README, "The ladder", twenty-seventh
     # sitting); at 1 the mixed windows are learnt as the closed loop runs them, so the points must carry the share.
     mix_feedback: float | None = None
+    # With a mix, each window's input joints lie at lambda + N(0, this) between its two lessons (clamped to them)
+    # while its points and targets stay at lambda: the joints then no longer say which lesson it is, and the core
+    # learns to take the position from the points and pull its joints to it (0: none).
+    mix_joint_spread: float = 0.0
     # The fingers' (the last joint's) ST target width in training, where the arm's is the model's st_sigma (0: the
     # same for every joint). Wide arm targets let the core interpolate between its lessons when teacher forced; the
     # fingers act open or closed, and under wide targets their argmax waits at the grasp for good (README, "The
@@ -278,6 +282,9 @@ class TrainConfig:
         if self.mix_feedback is not None and not (self.mix and 0.0 <= self.mix_feedback <= 1.0):
             raise ValueError(f"TrainConfig.mix_feedback: {self.mix_feedback} is not a share in [0, 1] "
                              f"or there is no mix (mix {self.mix})")
+        if self.mix_joint_spread < 0 or (self.mix_joint_spread and not self.mix):
+            raise ValueError(f"TrainConfig.mix_joint_spread: {self.mix_joint_spread} is negative or there is no mix "
+                             f"(mix {self.mix})")
         if self.mix and not (self.vision_from or self.freeze_vision_after):
             raise ValueError("TrainConfig.mix: mixes cached attention points, so it needs a frozen vision "
                              "(vision_from or freeze_vision_after)")

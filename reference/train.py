@@ -654,15 +654,17 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             if frozen:
                 copy = int(torch.randint(cfg.cache_copies, (), generator=gen))
                 points, joints = cache[copy][sequences[:, None], span], joints_all[sequences[:, None], span]
-                window_feedback = feedback
+                window_feedback, offset = feedback, 0.0
                 if cfg.mix:
                     partners = mix_partners(neighbours, sequences, gen)
-                    points, joints, mixed = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
-                                                          joints_all[partners[:, None], span], cfg.mix, gen)
+                    points, joints, mixed, offset = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
+                                                                  joints_all[partners[:, None], span], cfg.mix, gen,
+                                                                  cfg.mix_joint_spread)
                     if cfg.mix_feedback is not None:
                         window_feedback = mixed_window_feedback(feedback, mixed, cfg.mix_feedback, d).to(device)
                 points = shifted_points(points, cfg, gen)
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
+                x_joints = x_joints + offset
                 if window_targets is not None:
                     joints = window_targets
                 x_joints = shifted_joints(noisy_joints(x_joints, cfg, gen), shift_mask, cfg, gen).to(device)

@@ -109,7 +109,7 @@ def test_a_lesson_mix_is_one_convex_combination_per_window_of_points_and_joints_
     points, joints = torch.rand(400, 50, 10, generator=data), torch.rand(400, 50, 8, generator=data)
     partner_points, partner_joints = torch.rand(400, 50, 10, generator=data), torch.rand(400, 50, 8, generator=data)
     gen = torch.Generator().manual_seed(0)
-    mixed_points, mixed_joints, mixed = mixed_lessons(points, joints, partner_points, partner_joints, 0.5, gen)
+    mixed_points, mixed_joints, mixed, offset = mixed_lessons(points, joints, partner_points, partner_joints, 0.5, gen)
     # each window's weight, solved by least squares from its points, must explain every value of the window
     apart = points - partner_points
     weight = (((mixed_points - partner_points) * apart).sum(dim=(1, 2)) / (apart ** 2).sum(dim=(1, 2)))[:, None, None]
@@ -117,14 +117,32 @@ def test_a_lesson_mix_is_one_convex_combination_per_window_of_points_and_joints_
     assert torch.allclose(mixed_joints, weight * joints + (1 - weight) * partner_joints, atol=1e-4)
     kept = torch.isclose(weight.flatten(), torch.ones(400), atol=1e-5)
     assert torch.equal(mixed, ~kept)  # the windows it says it mixed are those that changed
+    assert not offset.any()  # no spread asked for
     assert 0.4 < kept.float().mean().item() < 0.6  # about half the windows are left alone
     assert weight[~kept].min().item() >= -1e-4 and weight[~kept].max().item() <= 1 + 1e-4
     assert weight[~kept].std().item() == pytest.approx((1 / 12) ** 0.5, rel=0.15)  # lambda ~ U(0, 1)
     # without a mix nothing changes and the generator is not drawn from, so earlier runs stay bit-identical
     before = gen.get_state()
-    same_points, same_joints, none = mixed_lessons(points, joints, partner_points, partner_joints, 0.0, gen)
-    assert same_points is points and same_joints is joints and not none.any()
+    same_points, same_joints, none, offset = mixed_lessons(points, joints, partner_points, partner_joints, 0.0, gen)
+    assert same_points is points and same_joints is joints and not none.any() and not offset.any()
     assert torch.equal(gen.get_state(), before)
+
+
+def test_a_joint_spread_moves_the_input_joints_along_their_two_lessons_and_keeps_them_between():
+    data = torch.Generator().manual_seed(3)
+    points, joints = torch.rand(2000, 20, 10, generator=data), torch.rand(2000, 20, 8, generator=data)
+    partner_points, partner_joints = torch.rand(2000, 20, 10, generator=data), torch.rand(2000, 20, 8, generator=data)
+    _, mixed_joints, _, offset = mixed_lessons(points, joints, partner_points, partner_joints, 1.0,
+                                               torch.Generator().manual_seed(0), joint_spread=0.2)
+    # the input joints' own share, solved per window, is the target's share plus the spread, within [0, 1]
+    apart = joints - partner_joints
+    solve = lambda x: (((x - partner_joints) * apart).sum(dim=(1, 2)) / (apart ** 2).sum(dim=(1, 2)))
+    target, spread = solve(mixed_joints), solve(mixed_joints + offset)
+    assert torch.allclose(mixed_joints + offset, spread[:, None, None] * joints + (1 - spread[:, None, None]) * partner_joints, atol=1e-4)
+    assert spread.min().item() >= -1e-4 and spread.max().item() <= 1 + 1e-4
+    inside = (spread > 1e-3) & (spread < 1 - 1e-3)  # not clamped
+    assert (spread - target)[inside].std().item() == pytest.approx(0.2, rel=0.1)
+    assert abs((spread - target)[inside].mean().item()) < 0.02
 
 
 def test_mixed_windows_get_their_own_feedback_share_and_the_others_keep_the_runs():
@@ -137,7 +155,7 @@ def test_mixed_windows_get_their_own_feedback_share_and_the_others_keep_the_runs
 
 
 @pytest.mark.parametrize("fields, message", [({"mix": 1.5}, "share"), ({"mix": 0.5}, "frozen vision"),
-                                             ({"mix_feedback": 1.0}, "no mix"),
+                                             ({"mix_feedback": 1.0}, "no mix"), ({"mix_joint_spread": 0.1}, "no mix"),
                                              ({"mix": 0.5, "mix_feedback": 1.5, "freeze_vision_after": 1}, "share")])
 def test_a_lesson_mix_must_be_a_share_and_needs_frozen_vision(fields, message):
     with pytest.raises(ValueError, match=message):

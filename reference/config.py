@@ -143,6 +143,10 @@ class TrainConfig:
     # `burn_in` steps before it, so its state is not a cold start mid-motion.
     window: int = 0
     burn_in: int = 0
+    # Windows per sequence and epoch that start at step 0, where the closed loop starts from a zero state with the
+    # lessons' joints all at rest, so that only the points can tell it where the stack is (1: the one every epoch
+    # has). The extra ones are batched apart, so the others keep their burn-in.
+    start_windows: int = 1
     # Share of the model's own prediction mixed into each step's joint input (reference.model.DPLModel.forward),
     # ramped in linearly over `feedback_ramp_epochs` from epoch `feedback_start`: the closed loop feeds back what its
     # commands reached, and a model trained only on recorded joints drifts away once its own errors come back
@@ -316,6 +320,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.ema: {self.ema} is not in [0, 1)")
         if self.freeze_vision_after < 0 or self.cache_copies < 1:
             raise ValueError("TrainConfig: freeze_vision_after must be non-negative and cache_copies positive")
+        if self.start_windows < 1 or (self.start_windows > 1 and not self.window):
+            raise ValueError(f"TrainConfig.start_windows: {self.start_windows} is below 1, or above 1 without windows")
         if self.window < 0 or self.window == 1 or self.burn_in < 0:
             raise ValueError(f"TrainConfig: window must be 0 (whole sequences) or at least 2, burn_in non-negative; "
                              f"got window {self.window}, burn_in {self.burn_in}")

@@ -84,6 +84,22 @@ def window_starts(steps: int, length: int, gen: torch.Generator) -> list[int]:
     return sorted({0, *(min(start, steps - length) for start in range(offset, steps, length))})
 
 
+def epoch_batches(shard: torch.Tensor, steps: int, length: int, cfg: TrainConfig,
+                  gen: torch.Generator) -> list[list[tuple[int, int]]]:
+    """An epoch's batches of (sequence, window start): each sequence's `window_starts`, shuffled when windowed, then
+    (TrainConfig.start_windows) its extra windows at step 0 in batches of their own, so that a batch holding one does
+    not cut the others' burn-in (a batch's burn-in is its earliest start's), all batches shuffled."""
+    pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
+    pieces = [pieces[k] for k in torch.randperm(len(pieces), generator=gen)] if cfg.window else pieces
+    batches = [pieces[i:i + cfg.batch_size] for i in range(0, len(pieces), cfg.batch_size)]
+    if cfg.start_windows > 1:
+        starts = [(int(i), 0) for i in shard for _ in range(cfg.start_windows - 1)]
+        starts = [starts[k] for k in torch.randperm(len(starts), generator=gen)]
+        batches += [starts[i:i + cfg.batch_size] for i in range(0, len(starts), cfg.batch_size)]
+        batches = [batches[k] for k in torch.randperm(len(batches), generator=gen)]
+    return batches
+
+
 # of a joint's range in one step: below it on every arm joint the lesson's arm stands at a waypoint (the lessons'
 # arm passes its waypoints at under 0.001 and moves at up to 0.07 between them)
 REST_CHANGE = 0.002
@@ -631,9 +647,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         feedback = (share * fed).to(device) if cfg.feedback_joints else share
         sums = {"image_loss": 0.0, "joint_loss": 0.0, "point_loss": 0.0, "loss": 0.0}
         length = min(cfg.window, steps) if cfg.window else steps
-        pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
-        pieces = [pieces[k] for k in torch.randperm(len(pieces), generator=gen)] if cfg.window else pieces
-        batches = [pieces[i:i + cfg.batch_size] for i in range(0, len(pieces), cfg.batch_size)]
+        batches = epoch_batches(shard, steps, length, cfg, gen)
         frozen = bool(cfg.vision_from) or 0 < cfg.freeze_vision_after <= epoch
         if frozen and cache is None:
             cache = point_cache(model, images_all, joints_all, cfg, device)

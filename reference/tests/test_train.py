@@ -240,6 +240,31 @@ def test_window_starts_tile_the_sequence_from_step_zero(steps, length):
         assert len(starts) <= steps // min(length, steps) + 2
 
 
+@pytest.mark.parametrize("start_windows", [1, 4])
+def test_extra_start_windows_come_in_batches_of_their_own(start_windows):
+    from reference.train import epoch_batches, window_starts
+    cfg = TrainConfig(window=50, burn_in=10, batch_size=4, start_windows=start_windows)
+    batches = epoch_batches(torch.arange(3), 400, 50, cfg, torch.Generator().manual_seed(0))
+    tiles = len(window_starts(400, 50, torch.Generator().manual_seed(0)))
+    pieces = [piece for batch in batches for piece in batch]
+    for sequence in range(3):
+        assert sum(piece == (sequence, 0) for piece in pieces) == start_windows
+        assert sum(piece[0] == sequence for piece in pieces) == tiles + start_windows - 1
+    # without extra ones nothing changes: the pieces are the shuffled tiles, as before this option
+    mixed = [b for b in batches if any(start == 0 for _, start in b) and any(start > 0 for _, start in b)]
+    only_starts = [b for b in batches if all(start == 0 for _, start in b)]
+    assert len(only_starts) >= (3 * (start_windows - 1)) // 4
+    if start_windows == 1:
+        assert len(mixed) + len(only_starts) <= 3
+
+
+def test_start_windows_need_windows():
+    with pytest.raises(ValueError, match="start_windows"):
+        TrainConfig(start_windows=2)
+    with pytest.raises(ValueError, match="start_windows"):
+        TrainConfig(window=50, start_windows=0)
+
+
 def test_window_frames_without_a_hold_are_the_window_and_draw_nothing():
     from reference.train import window_frames
 

@@ -111,15 +111,63 @@ def between_lessons(model: DPLModel, images: torch.Tensor, joints: torch.Tensor,
     previous prediction into the joint input, as `run_core` does; at 1 the joints are its own after step 0 and the
     points alone steer it, nearer a closed loop than teacher forcing, in which following the joint input
     interpolates by itself."""
-    n = joints.shape[0]
     steps = min(steps, joints.shape[1])
-    points = model.encode_points(images[:, :steps].flatten(0, 1)).reshape(n, steps, -1).to(joints.dtype)
+    points = _lesson_points(model, images, steps, joints.dtype)
     found = []
     for i, j in pairs:
         for share in shares:
-            mixed_points = torch.lerp(points[j], points[i], share)
-            mixed_joints = torch.lerp(joints[j, :steps], joints[i, :steps], share)
-            out = model.run_core(mixed_points[None], mixed_joints[None], feedback=feedback)[0]
+            out = _on_mixed(model, points, joints, i, j, share, steps, feedback)
             predicted = model.decode_joints(out)[0, :-1]
             found.append(Between(i, j, float(share), followed_share(predicted, joints[i, 1:steps], joints[j, 1:steps])))
+    return found
+
+
+def _lesson_points(model: DPLModel, images: torch.Tensor, steps: int, dtype: torch.dtype) -> torch.Tensor:
+    n = images.shape[0]
+    return model.encode_points(images[:, :steps].flatten(0, 1)).reshape(n, steps, -1).to(dtype)
+
+
+def _on_mixed(model: DPLModel, points: torch.Tensor, joints: torch.Tensor, i: int, j: int, share: float, steps: int,
+              feedback: float) -> torch.Tensor:
+    """The joint head's output over the first `steps` steps of lessons i and j mixed, share * i + (1 - share) * j."""
+    mixed_points = torch.lerp(points[j], points[i], share)
+    mixed_joints = torch.lerp(joints[j, :steps], joints[i, :steps], share)
+    return model.run_core(mixed_points[None], mixed_joints[None], feedback=feedback)[0]
+
+
+@dataclass(frozen=True)
+class LessonMass:
+    first: int  # lesson index
+    second: int  # lesson index
+    near_first: float  # mean probability mass near the first lesson's next joint
+    near_second: float
+    elsewhere: float  # the rest: between the two, or off both
+
+
+@torch.no_grad()
+def lesson_mass(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, pairs: Sequence[tuple[int, int]],
+                share: float = 0.5, steps: int = 60) -> list[LessonMass]:
+    """Where an ST head puts its mass on two lessons mixed at `share`, teacher forced (as `between_lessons`): the
+    mean over the steps and the joints whose next values in the two lessons lie more than four target widths apart
+    of its mass within a quarter of that gap of the first lesson's value, of the second's, and elsewhere. Its
+    logits are a linear map of the core's state, so a state between two lessons' gives logits between theirs: a
+    head whose logits fall off as the target's (a parabola) then peaks between the lessons and its mass lies
+    elsewhere, one that keeps a shoulder at the other lessons' values splits its mass between the two."""
+    transform = model.softmax_transform
+    if transform is None:
+        raise ValueError(f"lesson_mass: {model.config.name} has no Softmax Transformation")
+    steps = min(steps, joints.shape[1])
+    points = _lesson_points(model, images, steps, joints.dtype)
+    centres = transform.centres(joints)
+    found = []
+    for i, j in pairs:
+        probs = torch.softmax(_on_mixed(model, points, joints, i, j, share, steps, 0.0)[0, :-1].double(), dim=-1)
+        first, second = joints[i, 1:steps, :, None].double(), joints[j, 1:steps, :, None].double()
+        quarter = (first - second).abs() / 4
+        apart = (quarter * 4 > 4 * model.config.st_sigma)[..., 0]
+        if not apart.any():
+            raise ValueError(f"lesson_mass: lessons {i} and {j} lie within four target widths of each other throughout")
+        near_first = (probs * ((centres - first).abs() < quarter)).sum(-1)[apart].mean()
+        near_second = (probs * ((centres - second).abs() < quarter)).sum(-1)[apart].mean()
+        found.append(LessonMass(i, j, float(near_first), float(near_second), float(1 - near_first - near_second)))
     return found

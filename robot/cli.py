@@ -345,7 +345,7 @@ def _stand(args: argparse.Namespace) -> None:
 def _between(args: argparse.Namespace) -> None:
     from reference.artifact import load_artifact
     from reference.data import load_dataset
-    from reference.rollout import between_lessons
+    from reference.rollout import between_lessons, lesson_mass
     from reference.train import nearest_lessons
 
     model, data = load_artifact(args.model).model.eval(), load_dataset(args.data)
@@ -388,12 +388,24 @@ def _between(args: argparse.Namespace) -> None:
         print(f"mean |followed - share| over the shares strictly between 0 and 1: {gap:.2f} (0: it interpolates)")
     if gap_ends is not None:  # a core that follows neither lesson may look as if it interpolated
         print(f"mean |followed - share| at the lessons themselves (0 and 1): {gap_ends:.2f} (0: it follows them)")
+    mass = []
+    if model.softmax_transform is not None:
+        mass = lesson_mass(model, data.image_tensor(), joints, pairs, 0.5, args.steps)
+        print("its ST head's mass at share 0.5, teacher forced, on the joints that tell the lessons apart: near "
+              "each lesson's value, or elsewhere (a head that interpolates puts it elsewhere; one that blends its "
+              "lessons' distributions splits it)")
+        print("| lessons | near the first | near the second | elsewhere |\n|---|---|---|---|")
+        for m in mass:
+            print(f"| {positions[m.first]}:{positions[m.second]} | {m.near_first:.2f} | {m.near_second:.2f} | "
+                  f"{m.elsewhere:.2f} |")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"model": model.config.name, "steps": args.steps, "feedback": args.feedback,
                                         "gap": gap, "gap_ends": gap_ends, "between": [
             {"first": positions[b.first], "second": positions[b.second], "share": b.share, "followed": b.followed}
-            for b in found]}, indent=2) + "\n")
+            for b in found], "mass": [
+            {"first": positions[m.first], "second": positions[m.second], "near_first": m.near_first,
+             "near_second": m.near_second, "elsewhere": m.elsewhere} for m in mass]}, indent=2) + "\n")
 
 
 def _eval(args: argparse.Namespace) -> None:

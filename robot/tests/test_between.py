@@ -11,7 +11,8 @@ from reference.artifact import load_artifact, save_artifact
 from reference.config import named_config
 from reference.data import save_dataset, synthetic_dataset
 from reference.model import DPLModel
-from reference.rollout import between_lessons, followed_share
+from reference.rollout import between_lessons, followed_share, lesson_mass
+from reference.softmax_transform import SoftmaxTransform
 from robot.cli import main
 
 FIRST, SECOND = torch.tensor([[0.0, 1.0], [2.0, 1.0], [4.0, 1.0]]), torch.tensor([[0.0, 1.0], [0.0, 1.0], [0.0, 3.0]])
@@ -52,6 +53,47 @@ class Oracle:
         return out
 
 
+class StOracle(Oracle):
+    """The Oracle with an ST head: its logits are the target's at the mixed next joints (a head that interpolates),
+    or the log of its two lessons' target distributions mixed by the share (one that blends them)."""
+
+    def __init__(self, brightness: tuple[float, float], joints: torch.Tensor, blend: bool):
+        super().__init__(brightness, joints, snap=False)
+        self.blend, self.softmax_transform = blend, SoftmaxTransform(2000, 0.05, 0.01)
+        self.config = type("Config", (), {"name": "oracle", "st_sigma": 0.01})
+
+    def run_core(self, points: torch.Tensor, joints: torch.Tensor, feedback: float = 0.0):
+        if not self.blend:
+            return self.softmax_transform.target_logits(super().run_core(points, joints)[0]), None, None
+        first, second = self.brightness
+        share = (points[0, 0, 0] - second) / (first - second)
+        upcoming = [self.softmax_transform.encode(self.joints[k, 1:joints.shape[1]]) for k in (0, 1)]
+        mixed = share * upcoming[0] + (1 - share) * upcoming[1]
+        return torch.cat([mixed, mixed[-1:]]).log()[None], None, None
+
+
+@pytest.mark.parametrize("blend", [False, True])
+def test_lesson_mass_tells_a_head_that_interpolates_from_one_that_blends_its_lessons(blend):
+    images = torch.tensor([0.8, 0.2])[:, None, None, None, None].expand(2, 12, 3, 8, 8)
+    joints = torch.stack([torch.linspace(0.2, 0.4, 12), torch.linspace(0.6, 0.7, 12)])[:, :, None].expand(2, 12, 2)
+    joints = torch.cat([joints, torch.full((2, 12, 1), 0.5)], dim=-1)  # a third joint the same in both: not counted
+    (mass,) = lesson_mass(StOracle((0.8, 0.2), joints, blend), images, joints, [(0, 1)], share=0.5, steps=10)
+    assert (mass.first, mass.second) == (0, 1)
+    expected = (0.5, 0.5, 0.0) if blend else (0.0, 0.0, 1.0)  # the interpolating peak is half the gap from each
+    assert (mass.near_first, mass.near_second, mass.elsewhere) == pytest.approx(expected, abs=1e-6)
+    (lesson,) = lesson_mass(StOracle((0.8, 0.2), joints, blend), images, joints, [(0, 1)], share=1.0, steps=10)
+    assert lesson.near_first == pytest.approx(1.0, abs=1e-6)
+
+
+def test_lesson_mass_needs_an_st_head_and_lessons_apart():
+    images = torch.tensor([0.8, 0.2])[:, None, None, None, None].expand(2, 12, 3, 8, 8)
+    joints = torch.full((2, 12, 2), 0.5)
+    with pytest.raises(ValueError, match="four target widths"):
+        lesson_mass(StOracle((0.8, 0.2), joints, False), images, joints, [(0, 1)])
+    with pytest.raises(ValueError, match="no Softmax Transformation"):
+        lesson_mass(DPLModel(named_config("sarnn", image_size=(8, 8))).eval(), images, joints, [(0, 1)])
+
+
 @pytest.mark.parametrize("snap", [False, True])
 def test_between_lessons_mixes_the_first_lesson_by_its_share(snap):
     data = synthetic_dataset(sequences=2, steps=12, image_size=8, joint_dim=3, seed=2)
@@ -83,6 +125,10 @@ def test_between_writes_what_between_lessons_finds_for_the_pairs_named(tmp_path,
     ends = [abs(b.followed - b.share) for b in expected if b.share in (0.0, 1.0)]
     assert written["gap_ends"] == pytest.approx(sum(ends) / 4)
     assert "| A:C |" in capsys.readouterr().out
+    mass = lesson_mass(model, data.image_tensor(), data.joint_tensor(), [(0, 1), (2, 1)], 0.5, 12)
+    assert [(m["first"], m["second"]) for m in written["mass"]] == [("A", "C"), ("E", "C")]
+    assert [m["near_first"] for m in written["mass"]] == pytest.approx([m.near_first for m in mass])
+    assert [m["elsewhere"] for m in written["mass"]] == pytest.approx([m.elsewhere for m in mass])
     assert main(["between", "--model", str(tmp_path / "m.safetensors"), "--data", str(tmp_path / "data"),
                  "--pairs", "A:C", "--shares", "0.5", "--steps", "12", "--feedback", "0", "--out", str(tmp_path / "t.json")]) == 0
     forced = between_lessons(model, data.image_tensor(), data.joint_tensor(), [(0, 1)], (0.5,), 12)

@@ -156,22 +156,23 @@ def dropped_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator)
 
 
 def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor, partner_joints: torch.Tensor,
-                  share: float, gen: torch.Generator, joint_spread: float = 0.0
+                  share: float, gen: torch.Generator, joint_spread: float = 0.0, beyond: float = 0.0
                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """(B, T, 2k) points and (B, T, D) joints of B windows, each with probability `share` replaced by
     lambda * itself + (1 - lambda) * its partner window (the same steps of another lesson), lambda ~ U(0, 1) per
-    window (TrainConfig.mix); with the (B,) bool of the windows mixed, and the (B, T, D) offset to add to the input
-    joints so that they lie at lambda + N(0, joint_spread) (clamped to [0, 1]) while the points and targets stay at
-    lambda (TrainConfig.mix_joint_spread; zero without)."""
+    window (TrainConfig.mix), or lambda ~ U(-beyond, 1 + beyond) to go past the two lessons on their line
+    (TrainConfig.mix_beyond); with the (B,) bool of the windows mixed, and the (B, T, D) offset to add to the input
+    joints so that they lie at lambda + N(0, joint_spread) (clamped to [-beyond, 1 + beyond]) while the points and
+    targets stay at lambda (TrainConfig.mix_joint_spread; zero without)."""
     b = points.shape[0]
     if not share:
         return points, joints, torch.zeros(b, dtype=torch.bool), torch.zeros_like(joints)
-    weight = torch.rand(b, generator=gen)
+    weight = torch.rand(b, generator=gen) * (1 + 2 * beyond) - beyond
     mixed = torch.rand(b, generator=gen) < share
     weight = torch.where(mixed, weight, torch.ones(b))[:, None, None]
     offset = torch.zeros_like(joints)
     if joint_spread:
-        spread = (weight + joint_spread * torch.randn(weight.shape, generator=gen)).clamp(0.0, 1.0)
+        spread = (weight + joint_spread * torch.randn(weight.shape, generator=gen)).clamp(-beyond, 1.0 + beyond)
         offset = (spread - weight) * (joints - partner_joints)
     return (weight * points + (1 - weight) * partner_points, weight * joints + (1 - weight) * partner_joints, mixed,
             offset)

@@ -228,6 +228,10 @@ class TrainConfig:
     # while its points and targets stay at lambda: the joints then no longer say which lesson it is, and the core
     # learns to take the position from the points and pull its joints to it (0: none).
     mix_joint_spread: float = 0.0
+    # With a mix, lambda ~ U(-this, 1 + this) instead of U(0, 1): a lesson at the end of the line (A, E) is then mixed
+    # on both sides, not only inward, which drew its own reach inward (README, "The ladder", twenty-eighth sitting)
+    # (0: between the lessons only).
+    mix_beyond: float = 0.0
     # The fingers' (the last joint's) ST target width in training, where the arm's is the model's st_sigma (0: the
     # same for every joint). Wide arm targets let the core interpolate between its lessons when teacher forced; the
     # fingers act open or closed, and under wide targets their argmax waits at the grasp for good (README, "The
@@ -286,6 +290,8 @@ class TrainConfig:
         if self.mix_feedback is not None and not (self.mix and 0.0 <= self.mix_feedback <= 1.0):
             raise ValueError(f"TrainConfig.mix_feedback: {self.mix_feedback} is not a share in [0, 1] "
                              f"or there is no mix (mix {self.mix})")
+        if self.mix_beyond < 0 or (self.mix_beyond and not self.mix):
+            raise ValueError(f"TrainConfig.mix_beyond: {self.mix_beyond} is negative or there is no mix (mix {self.mix})")
         if self.mix_joint_spread < 0 or (self.mix_joint_spread and not self.mix):
             raise ValueError(f"TrainConfig.mix_joint_spread: {self.mix_joint_spread} is negative or there is no mix "
                              f"(mix {self.mix})")

@@ -673,7 +673,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                     partners = mix_partners(neighbours, sequences, gen)
                     points, joints, mixed, offset = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
                                                                   joints_all[partners[:, None], span], cfg.mix, gen,
-                                                                  cfg.mix_joint_spread)
+                                                                  cfg.mix_joint_spread, cfg.mix_beyond)
                     if cfg.mix_feedback is not None:
                         window_feedback = mixed_window_feedback(feedback, mixed, cfg.mix_feedback, d).to(device)
                 points = shifted_points(points, cfg, gen)

@@ -42,7 +42,7 @@ def _train(args: argparse.Namespace) -> None:
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
                  mix_feedback=args.mix_feedback, mix_joint_spread=args.mix_joint_spread,
-                 start_windows=args.start_windows,
+                 start_windows=args.start_windows, mix_beyond=args.mix_beyond,
                  point_glitch=args.point_glitch, point_drop=args.point_drop, point_loss_weight=args.point_loss_weight,
                  joint_shift=args.joint_shift,
                  ignored_points=None if args.ignore_points is None else _indices(args.ignore_points),
@@ -511,6 +511,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "joint input of the mixed windows, as the closed loop feeds its own joints (default: --feedback)")
     p.add_argument("--start-windows", type=int, help="with --window, windows per lesson and epoch that start at step 0, "
                    "where the closed loop picks the stack's position from the points alone (1, the default: one)")
+    p.add_argument("--mix-beyond", type=float, help="with --mix, lambda ~ U(-R, 1 + R): mixes past the two lessons on "
+                   "their line too, so the lessons at the ends are mixed on both sides (0: between them only, the default)")
     p.add_argument("--mix-joint-spread", type=float, help="with --mix, each window's input joints at lambda + N(0, S) "
                    "between its two lessons, its points and targets at lambda, so the joints do not tell the lessons "
                    "apart (0: none, the default)")

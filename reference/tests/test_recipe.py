@@ -145,6 +145,21 @@ def test_a_joint_spread_moves_the_input_joints_along_their_two_lessons_and_keeps
     assert abs((spread - target)[inside].mean().item()) < 0.02
 
 
+def test_a_mix_beyond_draws_lambda_past_both_lessons_and_spreads_within_that():
+    data = torch.Generator().manual_seed(4)
+    points, joints = torch.rand(4000, 5, 4, generator=data), torch.rand(4000, 5, 3, generator=data)
+    partner_points, partner_joints = torch.rand(4000, 5, 4, generator=data), torch.rand(4000, 5, 3, generator=data)
+    mixed_points, mixed_joints, _, offset = mixed_lessons(points, joints, partner_points, partner_joints, 1.0,
+                                                          torch.Generator().manual_seed(0), 0.1, beyond=0.25)
+    apart = points - partner_points
+    weight = ((mixed_points - partner_points) * apart).sum(dim=(1, 2)) / (apart ** 2).sum(dim=(1, 2))
+    assert weight.min().item() == pytest.approx(-0.25, abs=0.01) and weight.max().item() == pytest.approx(1.25, abs=0.01)
+    assert weight.std().item() == pytest.approx(1.5 / 12 ** 0.5, rel=0.05)  # U(-0.25, 1.25)
+    japart = joints - partner_joints
+    spread = ((mixed_joints + offset - partner_joints) * japart).sum(dim=(1, 2)) / (japart ** 2).sum(dim=(1, 2))
+    assert spread.min().item() >= -0.25 - 1e-4 and spread.max().item() <= 1.25 + 1e-4
+
+
 def test_mixed_windows_get_their_own_feedback_share_and_the_others_keep_the_runs():
     mixed = torch.tensor([True, False, True])
     shares = mixed_window_feedback(0.5, mixed, 1.0, 4)
@@ -156,6 +171,7 @@ def test_mixed_windows_get_their_own_feedback_share_and_the_others_keep_the_runs
 
 @pytest.mark.parametrize("fields, message", [({"mix": 1.5}, "share"), ({"mix": 0.5}, "frozen vision"),
                                              ({"mix_feedback": 1.0}, "no mix"), ({"mix_joint_spread": 0.1}, "no mix"),
+                                             ({"mix_beyond": 0.2}, "no mix"),
                                              ({"mix": 0.5, "mix_feedback": 1.5, "freeze_vision_after": 1}, "share")])
 def test_a_lesson_mix_must_be_a_share_and_needs_frozen_vision(fields, message):
     with pytest.raises(ValueError, match=message):

@@ -250,12 +250,12 @@ def test_extra_start_windows_come_in_batches_of_their_own(start_windows):
     for sequence in range(3):
         assert sum(piece == (sequence, 0) for piece in pieces) == start_windows
         assert sum(piece[0] == sequence for piece in pieces) == tiles + start_windows - 1
-    # without extra ones nothing changes: the pieces are the shuffled tiles, as before this option
-    mixed = [b for b in batches if any(start == 0 for _, start in b) and any(start > 0 for _, start in b)]
+    # the extra step-0 windows fill batches of their own: only the tiles' one step-0 window per lesson shares a batch
+    # (and so cuts its burn-in) with windows that start later
+    shared = [b for b in batches if any(start == 0 for _, start in b) and any(start > 0 for _, start in b)]
     only_starts = [b for b in batches if all(start == 0 for _, start in b)]
-    assert len(only_starts) >= (3 * (start_windows - 1)) // 4
-    if start_windows == 1:
-        assert len(mixed) + len(only_starts) <= 3
+    assert len(shared) <= 3
+    assert len(only_starts) >= (3 * (start_windows - 1)) // cfg.batch_size
 
 
 def test_start_windows_need_windows():

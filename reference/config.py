@@ -224,7 +224,8 @@ class TrainConfig:
     # teacher forced still snapped to its nearest lesson on its own joints (README, "The ladder", twenty-seventh
     # sitting); at 1 the mixed windows are learnt as the closed loop runs them, so the points must carry the share.
     mix_feedback: float | None = None
-    # With a mix, each window's input joints lie at lambda + N(0, this) between its two lessons (clamped to them)
+    # With a mix, each window's input joints lie at lambda + N(0, this) between its two lessons (clamped to the range
+    # lambda is drawn from)
     # while its points and targets stay at lambda: the joints then no longer say which lesson it is, and the core
     # learns to take the position from the points and pull its joints to it (0: none).
     mix_joint_spread: float = 0.0

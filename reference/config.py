@@ -225,9 +225,8 @@ class TrainConfig:
     # sitting); at 1 the mixed windows are learnt as the closed loop runs them, so the points must carry the share.
     mix_feedback: float | None = None
     # With a mix, each window's input joints lie at lambda + N(0, this) between its two lessons (clamped to the range
-    # lambda is drawn from)
-    # while its points and targets stay at lambda: the joints then no longer say which lesson it is, and the core
-    # learns to take the position from the points and pull its joints to it (0: none).
+    # lambda is drawn from) while its points and targets stay at lambda: the joints then no longer say which lesson
+    # it is, and the core learns to take the position from the points and pull its joints to it (0: none).
     mix_joint_spread: float = 0.0
     # With a mix, lambda ~ U(-this, 1 + this) instead of U(0, 1): a lesson at the end of the line (A, E) is then mixed
     # on both sides, not only inward, which drew its own reach inward (README, "The ladder", twenty-eighth sitting)

@@ -163,11 +163,11 @@ def lesson_mass(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, pai
     for i, j in pairs:
         probs = torch.softmax(_on_mixed(model, points, joints, i, j, share, steps, 0.0)[0, :-1].double(), dim=-1)
         first, second = joints[i, 1:steps, :, None].double(), joints[j, 1:steps, :, None].double()
-        quarter = (first - second).abs() / 4
-        apart = (quarter * 4 > 4 * model.config.st_sigma)[..., 0]
+        gap = (first - second).abs()
+        apart = (gap > 4 * model.config.st_sigma)[..., 0]
         if not apart.any():
             raise ValueError(f"lesson_mass: lessons {i} and {j} lie within four target widths of each other throughout")
-        near_first = (probs * ((centres - first).abs() < quarter)).sum(-1)[apart].mean()
-        near_second = (probs * ((centres - second).abs() < quarter)).sum(-1)[apart].mean()
+        near_first = (probs * ((centres - first).abs() < gap / 4)).sum(-1)[apart].mean()
+        near_second = (probs * ((centres - second).abs() < gap / 4)).sum(-1)[apart].mean()
         found.append(LessonMass(i, j, float(near_first), float(near_second), float(1 - near_first - near_second)))
     return found

@@ -369,7 +369,8 @@ def _between(args: argparse.Namespace) -> None:
         raise ValueError(f"--shares: {args.shares!r}: each must be in [0, 1]")
     if not 0.0 <= args.feedback <= 1.0:
         raise ValueError(f"--feedback: {args.feedback} is not in [0, 1]")
-    found = between_lessons(model, data.image_tensor(), joints, pairs, shares, args.steps, args.feedback)
+    images = data.image_tensor()
+    found = between_lessons(model, images, joints, pairs, shares, args.steps, args.feedback)
     how = "teacher forced" if not args.feedback else f"on {args.feedback:g} of its own predictions as joint input"
     print(f"{model.config.name}, {how} over the first {args.steps} steps of two lessons mixed (share x the first + "
           "the rest x the second, points and joints): the share of the first its predictions follow")
@@ -390,7 +391,7 @@ def _between(args: argparse.Namespace) -> None:
         print(f"mean |followed - share| at the lessons themselves (0 and 1): {gap_ends:.2f} (0: it follows them)")
     mass = []
     if model.softmax_transform is not None:
-        mass = lesson_mass(model, data.image_tensor(), joints, pairs, 0.5, args.steps)
+        mass = lesson_mass(model, images, joints, pairs, 0.5, args.steps)
         print("its ST head's mass at share 0.5, teacher forced, on the joints that tell the lessons apart: near "
               "each lesson's value, or elsewhere (a head that interpolates puts it elsewhere; one that blends its "
               "lessons' distributions splits it)")

@@ -155,24 +155,44 @@ def dropped_points(points: torch.Tensor, cfg: TrainConfig, gen: torch.Generator)
     return torch.where(hit, noise, points.reshape(b, t, c // 2, 2)).reshape(b, t, c)
 
 
+def on_grid(grid: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """(B, T, D): each window's mix at its share `weight` (B,) in [0, 1], linear between the two nearest of its
+    grid's G mixes (B, T, G, D), solved at shares 0, 1 / (G - 1), ..., 1 (robot.mixes)."""
+    b, t, g, d = grid.shape
+    place = weight.clamp(0.0, 1.0) * (g - 1)
+    low = place.floor().long().clamp(max=g - 2)
+    index = low[:, None, None, None].expand(b, t, 1, d)
+    below, above = grid.gather(2, index).squeeze(2), grid.gather(2, index + 1).squeeze(2)
+    return below + (place - low)[:, None, None] * (above - below)
+
+
 def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor, partner_joints: torch.Tensor,
-                  share: float, gen: torch.Generator, joint_spread: float = 0.0, beyond: float = 0.0
-                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+                  share: float, gen: torch.Generator, joint_spread: float = 0.0, beyond: float = 0.0,
+                  grid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """(B, T, 2k) points and (B, T, D) joints of B windows, each with probability `share` replaced by
     lambda * itself + (1 - lambda) * its partner window (the same steps of another lesson), lambda ~ U(0, 1) per
     window (TrainConfig.mix), or lambda ~ U(-beyond, 1 + beyond) to go past the two lessons on their line
     (TrainConfig.mix_beyond); with the (B,) bool of the windows mixed, and the (B, T, D) offset to add to the input
     joints so that they lie at lambda + N(0, joint_spread) (clamped to [-beyond, 1 + beyond]) while the points and
-    targets stay at lambda (TrainConfig.mix_joint_spread; zero without)."""
+    targets stay at lambda (TrainConfig.mix_joint_spread; zero without). With `grid` (B, T, G, D), each window's
+    mixes with its partner where the hand is (TrainConfig.mix_space "hand"), the joints at lambda are read from it
+    (on_grid) instead of mixed linearly."""
     b = points.shape[0]
     if not share:
         return points, joints, torch.zeros(b, dtype=torch.bool), torch.zeros_like(joints)
     weight = torch.rand(b, generator=gen) * (1 + 2 * beyond) - beyond
     mixed = torch.rand(b, generator=gen) < share
-    weight = torch.where(mixed, weight, torch.ones(b))[:, None, None]
+    weight = torch.where(mixed, weight, torch.ones(b))
+
+    def joints_at(w: torch.Tensor) -> torch.Tensor:
+        if grid is not None:
+            return on_grid(grid, w)
+        return w[:, None, None] * joints + (1 - w[:, None, None]) * partner_joints
+
+    at_weight = joints_at(weight)
     offset = torch.zeros_like(joints)
     if joint_spread:
         spread = (weight + joint_spread * torch.randn(weight.shape, generator=gen)).clamp(-beyond, 1.0 + beyond)
-        offset = (spread - weight) * (joints - partner_joints)
-    return (weight * points + (1 - weight) * partner_points, weight * joints + (1 - weight) * partner_joints, mixed,
-            offset)
+        offset = joints_at(spread) - at_weight
+    w = weight[:, None, None]
+    return w * points + (1 - w) * partner_points, at_weight, mixed, offset

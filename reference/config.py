@@ -232,6 +232,10 @@ class TrainConfig:
     # on both sides, not only inward, which drew its own reach inward (README, "The ladder", twenty-eighth sitting)
     # (0: between the lessons only).
     mix_beyond: float = 0.0
+    # Where the lessons are mixed: "joints" (their joints, linearly) or "hand" (at each step the arm joints that put
+    # the hand at the mix of the lessons' hand poses, which the command line solves with robot.mixes and passes to
+    # reference.train.train as its mix_table). A joint-space mix puts the hand up to 4 mm off the mix of the hands.
+    mix_space: Literal["joints", "hand"] = "joints"
     # The fingers' (the last joint's) ST target width in training, where the arm's is the model's st_sigma (0: the
     # same for every joint). Wide arm targets let the core interpolate between its lessons when teacher forced; the
     # fingers act open or closed, and under wide targets their argmax waits at the grasp for good (README, "The
@@ -290,6 +294,11 @@ class TrainConfig:
         if self.mix_feedback is not None and not (self.mix and 0.0 <= self.mix_feedback <= 1.0):
             raise ValueError(f"TrainConfig.mix_feedback: {self.mix_feedback} is not a share in [0, 1] "
                              f"or there is no mix (mix {self.mix})")
+        if self.mix_space not in ("joints", "hand"):
+            raise ValueError(f"TrainConfig.mix_space: {self.mix_space!r}, expected 'joints' or 'hand'")
+        if self.mix_space == "hand" and self.mix_beyond:
+            raise ValueError(f"TrainConfig.mix_space hand: mixes lie between two lessons; mix_beyond {self.mix_beyond} "
+                             "goes past them")
         if self.mix_beyond < 0 or (self.mix_beyond and not self.mix):
             raise ValueError(f"TrainConfig.mix_beyond: {self.mix_beyond} is negative or there is no mix (mix {self.mix})")
         if self.mix_joint_spread < 0 or (self.mix_joint_spread and not self.mix):

@@ -32,7 +32,7 @@ from tqdm import tqdm
 from .augment import (augment, dropped_points, glitched_points, held_reading, mixed_lessons, noisy_joints,
                       shifted_joints, shifted_points, stalled_fingers)
 from .config import ModelConfig, TrainConfig
-from .data import Dataset, load_dataset
+from .data import Dataset, load_dataset, normalize_joints
 from .durable import write_atomically
 from .model import DPLModel, SequenceOutput, eipl_init, joint_mask
 from .rebound import rebound
@@ -281,6 +281,28 @@ def nearest_lessons(joints: torch.Tensor, within: float = 1.5) -> torch.Tensor:
     return distance <= within * distance.min(dim=1, keepdim=True).values
 
 
+def hand_mix_grids(table: np.ndarray | None, neighbours: torch.Tensor | None, dataset: Dataset,
+                   cfg: TrainConfig) -> torch.Tensor | None:
+    """The (N, N, G, T, D) normalised mixes of TrainConfig.mix_space "hand" from their raw-unit table, checked
+    against the dataset and the pairs the mix draws (None for a mix of joints)."""
+    hand = cfg.mix and cfg.mix_space == "hand"
+    if table is None:
+        if hand:
+            raise ValueError("TrainConfig.mix_space hand: train() was given no mix_table (the lessons' mixes where "
+                             "the hand is; `hsarnn train` solves them with robot.mixes)")
+        return None
+    if not hand:
+        raise ValueError(f"train: a mix_table was given, but TrainConfig.mix_space is {cfg.mix_space!r} "
+                         f"(mix {cfg.mix})")
+    n, steps, d = dataset.shape
+    if table.ndim != 5 or table.shape[:2] != (n, n) or table.shape[3:] != (steps, d) or table.shape[2] < 2:
+        raise ValueError(f"train: mix_table has shape {table.shape}, expected ({n}, {n}, G >= 2, {steps}, {d})")
+    pairs = neighbours.numpy()
+    if np.isnan(table[pairs]).any():
+        raise ValueError("train: mix_table holds no mix (NaN) for a pair of neighbouring lessons that the mix draws")
+    return torch.from_numpy(normalize_joints(table, dataset.joint_bounds).astype(np.float32))
+
+
 def mixed_window_feedback(feedback: float | torch.Tensor, mixed: torch.Tensor, share: float, dim: int) -> torch.Tensor:
     """(B, D) feedback shares: `share` for every joint of the mixed windows (TrainConfig.mix_feedback), the run's
     `feedback` (a share, or one per joint) for the others."""
@@ -496,18 +518,22 @@ def _distributed() -> tuple[int, int]:
 def train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir: str | os.PathLike, cfg: TrainConfig,
           resume: bool = False, device: str = "cpu", progress: bool = True,
           on_epoch_end: Callable[[int, dict[str, float]], None] | None = None,
-          closed_loop: ClosedLoopCheck | None = None, validation: Dataset | None = None) -> TrainResult:
+          closed_loop: ClosedLoopCheck | None = None, validation: Dataset | None = None,
+          mix_table: np.ndarray | None = None) -> TrainResult:
     """Trains one model; writes RUN_DIR/{checkpoint, metrics.jsonl, loss_curve.png, run.json}, and with a
     closed-loop check also latest.safetensors and best.safetensors. With `validation` data (EIPL's test split),
-    its losses (teacher forced, no augmentation) are logged each epoch as val_*."""
+    its losses (teacher forced, no augmentation) are logged each epoch as val_*. With TrainConfig.mix_space "hand",
+    `mix_table` (N, N, G, T, D), raw joint units, holds the lessons' mixes where the hand is (robot.mixes)."""
     with flush_denormals(cfg.flush_denormals):
-        return _train(model_config, data, out_dir, cfg, resume, device, progress, on_epoch_end, closed_loop, validation)
+        return _train(model_config, data, out_dir, cfg, resume, device, progress, on_epoch_end, closed_loop, validation,
+                      mix_table)
 
 
 def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir: str | os.PathLike, cfg: TrainConfig,
            resume: bool, device: str, progress: bool,
            on_epoch_end: Callable[[int, dict[str, float]], None] | None,
-           closed_loop: ClosedLoopCheck | None, validation: Dataset | None) -> TrainResult:
+           closed_loop: ClosedLoopCheck | None, validation: Dataset | None,
+           mix_table: np.ndarray | None) -> TrainResult:
     dataset = data if isinstance(data, Dataset) else load_dataset(data)
     n, steps, d = dataset.shape
     fed = joint_mask(cfg.feedback_joints or None, d, "TrainConfig.feedback_joints: joint")  # () feeds back all
@@ -631,6 +657,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         raise ValueError("TrainConfig.freeze_vision_after, vision_from: not supported with several processes")
     cache = None  # the frozen encoder's points (point_cache), made when freezing starts
     neighbours = nearest_lessons(joints_all) if cfg.mix else None
+    grids = hand_mix_grids(mix_table, neighbours, dataset, cfg)
     bar = tqdm(range(start_epoch, cfg.epochs), initial=start_epoch, total=cfg.epochs, desc=model_config.name,
                disable=not progress or rank != 0, unit="epoch", dynamic_ncols=True)
     losses: dict[str, float] = {}
@@ -671,9 +698,10 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 window_feedback, offset = feedback, 0.0
                 if cfg.mix:
                     partners = mix_partners(neighbours, sequences, gen)
+                    grid = None if grids is None else grids[sequences[:, None], partners[:, None], :, span]
                     points, joints, mixed, offset = mixed_lessons(points, joints, cache[copy][partners[:, None], span],
                                                                   joints_all[partners[:, None], span], cfg.mix, gen,
-                                                                  cfg.mix_joint_spread, cfg.mix_beyond)
+                                                                  cfg.mix_joint_spread, cfg.mix_beyond, grid)
                     if cfg.mix_feedback is not None:
                         window_feedback = mixed_window_feedback(feedback, mixed, cfg.mix_feedback, d).to(device)
                 points = shifted_points(points, cfg, gen)

@@ -14,6 +14,23 @@ from pathlib import Path
 from reference.config import MODEL_NAMES, PRESETS, named_config, preset
 
 
+def _hand_mixes(data, path):
+    """train --mix-space hand: the lessons' mixes where the hand is, for the pairs the mix draws."""
+    import torch
+
+    from reference.data import normalize_joints
+    from reference.train import nearest_lessons
+
+    from .mixes import hand_mix_table
+
+    names = data.meta.get("joint_names")
+    if not names:
+        raise ValueError(f"--mix-space hand: {path}: dataset.json names no joints (joint_names), which the hand's "
+                         "kinematics needs")
+    pairs = nearest_lessons(torch.from_numpy(normalize_joints(data.joints, data.joint_bounds))).numpy()
+    return hand_mix_table(data.joints, pairs, names)
+
+
 def _train(args: argparse.Namespace) -> None:
     import torch
 
@@ -42,7 +59,7 @@ def _train(args: argparse.Namespace) -> None:
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
                  mix_feedback=args.mix_feedback, mix_joint_spread=args.mix_joint_spread,
-                 start_windows=args.start_windows, mix_beyond=args.mix_beyond,
+                 start_windows=args.start_windows, mix_beyond=args.mix_beyond, mix_space=args.mix_space,
                  point_glitch=args.point_glitch, point_drop=args.point_drop, point_loss_weight=args.point_loss_weight,
                  joint_shift=args.joint_shift,
                  ignored_points=None if args.ignore_points is None else _indices(args.ignore_points),
@@ -67,7 +84,7 @@ def _train(args: argparse.Namespace) -> None:
 
         log_session(args.out)
     result = train(config, data, args.out, cfg, resume=args.resume, device=args.device, closed_loop=check,
-                   validation=validation)
+                   validation=validation, mix_table=_hand_mixes(data, args.data) if cfg.mix_space == "hand" else None)
     if int(os.environ.get("RANK", "0")) == 0:  # one report under torchrun
         print(json.dumps({"run_dir": str(result.run_dir.root), "epochs_run": result.epochs_run,
                           "seconds_per_epoch": result.seconds_per_epoch, "frames_per_second": result.frames_per_second,
@@ -514,6 +531,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "where the closed loop picks the stack's position from the points alone (1, the default: one)")
     p.add_argument("--mix-beyond", type=float, help="with --mix, lambda ~ U(-R, 1 + R): mixes past the two lessons on "
                    "their line too, so the lessons at the ends are mixed on both sides (0: between them only, the default)")
+    p.add_argument("--mix-space", choices=("joints", "hand"), help="with --mix, mix the lessons' joints linearly "
+                   "(joints, the default) or, at each step, solve the arm joints that put the hand at the mix of the "
+                   "lessons' hand poses (hand; robot.mixes: a joint-space mix puts the hand up to 4 mm off)")
     p.add_argument("--mix-joint-spread", type=float, help="with --mix, each window's input joints at lambda + N(0, S) "
                    "between its two lessons, its points and targets at lambda, so the joints do not tell the lessons "
                    "apart (0: none, the default)")

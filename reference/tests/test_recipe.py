@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch import nn
 
-from reference.augment import (augment, dropped_points, glitched_points, grayscale, held_reading, mixed_lessons,
+from reference.augment import (augment, dropped_points, glitched_points, grayscale, held_reading, mixed_lessons, on_grid,
                                random_erasing, shift_hue, shifted_joints, shifted_points, stalled_fingers)
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init, joint_mask
@@ -158,6 +158,37 @@ def test_a_mix_beyond_draws_lambda_past_both_lessons_and_spreads_within_that():
     japart = joints - partner_joints
     spread = ((mixed_joints + offset - partner_joints) * japart).sum(dim=(1, 2)) / (japart ** 2).sum(dim=(1, 2))
     assert spread.min().item() >= -0.25 - 1e-4 and spread.max().item() <= 1.25 + 1e-4
+
+
+def test_a_grid_of_mixes_is_read_linearly_between_its_two_nearest_shares():
+    # three shares 0, 0.5, 1 of a window whose joints are 0, 4 and 6 there: piecewise linear between them
+    grid = torch.tensor([0.0, 4.0, 6.0])[None, None, :, None].expand(4, 2, 3, 1)
+    read = on_grid(grid, torch.tensor([0.0, 0.25, 0.75, 1.0]))
+    assert read[:, 0, 0].tolist() == [0.0, 2.0, 5.0, 6.0]
+
+
+def test_a_hand_mix_takes_its_joints_from_the_grid_and_its_points_linearly():
+    data = torch.Generator().manual_seed(5)
+    points, joints = torch.rand(300, 6, 4, generator=data), torch.rand(300, 6, 3, generator=data)
+    partner_points, partner_joints = torch.rand(300, 6, 4, generator=data), torch.rand(300, 6, 3, generator=data)
+    bend = torch.rand(300, 6, 3, generator=data)  # the grid's midpoint, off the line between the two lessons
+    grid = torch.stack([partner_joints, bend, joints], dim=2)
+    mixed_points, mixed_joints, mixed, offset = mixed_lessons(points, joints, partner_points, partner_joints, 1.0,
+                                                              torch.Generator().manual_seed(0), 0.2, grid=grid)
+    apart = points - partner_points
+    weight = ((mixed_points - partner_points) * apart).sum(dim=(1, 2)) / (apart ** 2).sum(dim=(1, 2))
+    w = weight[:, None, None]
+    low = torch.where(w < 0.5, partner_joints, bend)
+    high = torch.where(w < 0.5, bend, joints)
+    expected = low + (2 * w - torch.where(w < 0.5, 0.0, 1.0)) * (high - low)
+    assert mixed.all() and torch.allclose(mixed_joints, expected, atol=1e-4)
+    # the spread's input joints lie on the grid's path too: at each window's spread share, piecewise linear
+    inputs = mixed_joints + offset
+    assert offset.abs().max() > 0.01
+    for k in range(3):
+        s = torch.linspace(0, 1, 2001)
+        path = on_grid(grid[k:k + 1].expand(2001, -1, -1, -1), s)
+        assert (path - inputs[k]).abs().amax(dim=(1, 2)).min().item() < 2e-3
 
 
 def test_mixed_windows_get_their_own_feedback_share_and_the_others_keep_the_runs():

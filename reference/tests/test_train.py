@@ -4,6 +4,7 @@ import json
 import math
 import warnings
 
+import numpy as np
 import pytest
 import torch
 
@@ -436,6 +437,34 @@ def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_
     with pytest.raises(ValueError, match="two lessons"):
         one = Dataset(tiny_data.images[:1], tiny_data.joints[:1], tiny_data.joint_bounds)
         train(_config("hsarnn"), one, tmp_path / "one", mixing, progress=False)
+
+
+def test_a_hand_mix_on_a_linear_table_trains_as_the_joint_mix_and_checks_its_table(tiny_data, tmp_path):
+    mixing = TrainConfig(**{**OVERFIT.__dict__, "epochs": 4, "window": 6, "burn_in": 3, "batch_size": 2,
+                            "checkpoint_every": 4, "cache_copies": 2, "freeze_vision_after": 2, "mix": 1.0,
+                            "mix_joint_spread": 0.2})
+    hand = dataclasses.replace(mixing, mix_space="hand")
+    raw = tiny_data.joints.astype(np.float64)
+    shares = np.linspace(0.0, 1.0, 5)[None, None, :, None, None]
+    linear = shares * raw[:, None, None] + (1 - shares) * raw[None, :, None]  # table[i, j, g]: share g of lesson i
+    joint_mix = train(_config("hsarnn"), tiny_data, tmp_path / "joints", mixing, progress=False)
+    hand_mix = train(_config("hsarnn"), tiny_data, tmp_path / "hand", hand, progress=False, mix_table=linear)
+    for key, value in _weights(joint_mix.model).items():
+        assert torch.allclose(value, _weights(hand_mix.model)[key], atol=1e-4), key
+    bent = linear.copy()
+    bent[:, :, 1:-1] += 0.05 * (tiny_data.joint_bounds[1] - tiny_data.joint_bounds[0])
+    bent_mix = train(_config("hsarnn"), tiny_data, tmp_path / "bent", hand, progress=False, mix_table=bent)
+    assert not torch.allclose(bent_mix.model.joint_head[0].weight, hand_mix.model.joint_head[0].weight, atol=1e-4)
+    with pytest.raises(ValueError, match="no mix_table"):
+        train(_config("hsarnn"), tiny_data, tmp_path / "none", hand, progress=False)
+    with pytest.raises(ValueError, match="shape"):
+        train(_config("hsarnn"), tiny_data, tmp_path / "shape", hand, progress=False, mix_table=linear[:, :, :, :-1])
+    with pytest.raises(ValueError, match="mix_space is 'joints'"):
+        train(_config("hsarnn"), tiny_data, tmp_path / "joints2", mixing, progress=False, mix_table=linear)
+    with pytest.raises(ValueError, match="NaN"):
+        train(_config("hsarnn"), tiny_data, tmp_path / "nan", hand, progress=False, mix_table=np.full_like(linear, np.nan))
+    with pytest.raises(ValueError, match="mix_beyond"):
+        dataclasses.replace(hand, mix_beyond=0.1)
 
 
 def test_freezing_cannot_be_moved_before_the_checkpoint(tiny_data, tmp_path):

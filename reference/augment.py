@@ -168,7 +168,8 @@ def on_grid(grid: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
 
 def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor, partner_joints: torch.Tensor,
                   share: float, gen: torch.Generator, joint_spread: float = 0.0, beyond: float = 0.0,
-                  grid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+                  grid: torch.Tensor | None = None, unsure: torch.Tensor | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """(B, T, 2k) points and (B, T, D) joints of B windows, each with probability `share` replaced by
     lambda * itself + (1 - lambda) * its partner window (the same steps of another lesson), lambda ~ U(0, 1) per
     window (TrainConfig.mix), or lambda ~ U(-beyond, 1 + beyond) to go past the two lessons on their line
@@ -176,7 +177,8 @@ def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: to
     joints so that they lie at lambda + N(0, joint_spread) (clamped to [-beyond, 1 + beyond]) while the points and
     targets stay at lambda (TrainConfig.mix_joint_spread; zero without). With `grid` (B, T, G, D), each window's
     mixes with its partner where the hand is (TrainConfig.mix_space "hand"), the joints at lambda are read from it
-    (on_grid) instead of mixed linearly."""
+    (on_grid) instead of mixed linearly. With `unsure` (T, 2k) bool, the point coordinates at those steps of a mixed
+    window are mixed at a share of their own, U(0, 1) per window (TrainConfig.mix_unsure_points)."""
     b = points.shape[0]
     if not share:
         return points, joints, torch.zeros(b, dtype=torch.bool), torch.zeros_like(joints)
@@ -195,4 +197,7 @@ def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: to
         spread = (weight + joint_spread * torch.randn(weight.shape, generator=gen)).clamp(-beyond, 1.0 + beyond)
         offset = joints_at(spread) - at_weight
     w = weight[:, None, None]
+    if unsure is not None:
+        own = torch.where(mixed, torch.rand(b, generator=gen), weight)[:, None, None]
+        w = torch.where(unsure, own, w)
     return w * points + (1 - w) * partner_points, at_weight, mixed, offset

@@ -236,6 +236,13 @@ class TrainConfig:
     # the hand at the mix of the lessons' hand poses, which the command line solves with robot.mixes and passes to
     # reference.train.train as its mix_table). A joint-space mix puts the hand up to 4 mm off the mix of the hands.
     mix_space: Literal["joints", "hand"] = "joints"
+    # With a mix, the distance ([0, 1] image scale) beyond which an attention point is taken not to move linearly
+    # with the stack at a step: where a lesson's point lies further than this from the mean of its neighbours'
+    # (reference.train.unsure_points; it needs a lesson between two others). There the mixed windows read the points
+    # at a share of their own, U(0, 1) per window, while their joints and targets stay at lambda: at an untaught
+    # position the camera's points are then not the lessons' mix (at the second and third grasps the vision attends
+    # to other things at each taught position), and the core is to carry the position through (0: none).
+    mix_unsure_points: float = 0.0
     # The fingers' (the last joint's) ST target width in training, where the arm's is the model's st_sigma (0: the
     # same for every joint). Wide arm targets let the core interpolate between its lessons when teacher forced; the
     # fingers act open or closed, and under wide targets their argmax waits at the grasp for good (README, "The
@@ -299,6 +306,9 @@ class TrainConfig:
         if self.mix_space == "hand" and self.mix_beyond:
             raise ValueError(f"TrainConfig.mix_space hand: mixes lie between two lessons; mix_beyond {self.mix_beyond} "
                              "goes past them")
+        if self.mix_unsure_points < 0 or (self.mix_unsure_points and not self.mix):
+            raise ValueError(f"TrainConfig.mix_unsure_points: {self.mix_unsure_points} is negative or there is no mix "
+                             f"(mix {self.mix})")
         if self.mix_beyond < 0 or (self.mix_beyond and not self.mix):
             raise ValueError(f"TrainConfig.mix_beyond: {self.mix_beyond} is negative or there is no mix (mix {self.mix})")
         if self.mix_joint_spread < 0 or (self.mix_joint_spread and not self.mix):

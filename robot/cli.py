@@ -60,6 +60,7 @@ def _train(args: argparse.Namespace) -> None:
                  init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
                  mix_feedback=args.mix_feedback, mix_joint_spread=args.mix_joint_spread,
                  start_windows=args.start_windows, mix_beyond=args.mix_beyond, mix_space=args.mix_space,
+                 mix_unsure_points=args.mix_unsure_points,
                  point_glitch=args.point_glitch, point_drop=args.point_drop, point_loss_weight=args.point_loss_weight,
                  joint_shift=args.joint_shift,
                  ignored_points=None if args.ignore_points is None else _indices(args.ignore_points),
@@ -534,6 +535,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mix-space", choices=("joints", "hand"), help="with --mix, mix the lessons' joints linearly "
                    "(joints, the default) or, at each step, solve the arm joints that put the hand at the mix of the "
                    "lessons' hand poses (hand; robot.mixes: a joint-space mix puts the hand up to 4 mm off)")
+    p.add_argument("--mix-unsure-points", type=float, help="with --mix, where a lesson's attention point lies more than "
+                   "this ([0, 1] image scale) from its neighbours' mean, the mixed windows read the points at a share "
+                   "U(0, 1) of their own, the joints at lambda: the core carries the position through the steps at "
+                   "which the points do not move with the stack (0: none, the default; needs a lesson between two)")
     p.add_argument("--mix-joint-spread", type=float, help="with --mix, each window's input joints at lambda + N(0, S) "
                    "between its two lessons, its points and targets at lambda, so the joints do not tell the lessons "
                    "apart (0: none, the default)")

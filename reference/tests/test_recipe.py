@@ -191,6 +191,25 @@ def test_a_hand_mix_takes_its_joints_from_the_grid_and_its_points_linearly():
         assert (path - inputs[k]).abs().amax(dim=(1, 2)).min().item() < 2e-3
 
 
+def test_unsure_point_steps_read_a_share_of_their_own_and_the_rest_stay_at_lambda():
+    data = torch.Generator().manual_seed(6)
+    points, joints = torch.rand(500, 4, 2, generator=data), torch.rand(500, 4, 3, generator=data)
+    partner_points, partner_joints = torch.rand(500, 4, 2, generator=data), torch.rand(500, 4, 3, generator=data)
+    unsure = torch.tensor([[False, False], [True, True], [False, False], [True, True]]).expand(500, -1, -1)
+    mixed_points, mixed_joints, mixed, _ = mixed_lessons(points, joints, partner_points, partner_joints, 1.0,
+                                                         torch.Generator().manual_seed(0), unsure=unsure)
+    share = lambda x, steps: ((x - partner_points) * (points - partner_points))[:, steps].sum(dim=(1, 2)) / \
+        ((points - partner_points) ** 2)[:, steps].sum(dim=(1, 2))
+    weight, own = share(mixed_points, [0, 2]), share(mixed_points, [1, 3])
+    japart = joints - partner_joints
+    joint_share = ((mixed_joints - partner_joints) * japart).sum(dim=(1, 2)) / (japart ** 2).sum(dim=(1, 2))
+    assert torch.allclose(weight, joint_share, atol=1e-4)  # sure steps: the joints' lambda
+    assert torch.allclose(mixed_points[:, [1, 3]], own[:, None, None] * points[:, [1, 3]]
+                          + (1 - own[:, None, None]) * partner_points[:, [1, 3]], atol=1e-4)
+    assert torch.corrcoef(torch.stack([weight, own]))[0, 1].abs() < 0.15  # drawn apart from lambda
+    assert own.min() >= -1e-4 and own.max() <= 1 + 1e-4
+
+
 def test_mixed_windows_get_their_own_feedback_share_and_the_others_keep_the_runs():
     mixed = torch.tensor([True, False, True])
     shares = mixed_window_feedback(0.5, mixed, 1.0, 4)

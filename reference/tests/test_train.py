@@ -14,7 +14,7 @@ from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
 from reference.data import Dataset
 from reference.rollout import rollout
 from reference.train import (CheckpointError, feedback_share, learning_rate, load_checkpoint, mix_partners, nearest_lessons,
-                             point_loss_ramp, train)
+                             point_loss_ramp, train, unsure_points)
 
 # No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
 OVERFIT = TrainConfig(epochs=200, lr=1e-2, batch_size=2, point_loss_ramp_epochs=1, image_noise_std=0.0, joint_noise_std=0.0,
@@ -425,6 +425,20 @@ def test_lessons_are_mixed_only_with_their_nearest():
     assert set(partners[2::3].tolist()) == {0, 1}
 
 
+def test_unsure_points_are_where_a_lesson_leaves_the_mean_of_its_neighbours():
+    # three lessons on a line, one point (x, y): the middle one's x is its neighbours' mean except at step 2,
+    # where it is 0.1 off; at step 3 its y is 0.03 off, within the tolerance
+    points = torch.zeros(3, 4, 2)
+    points[:, :, 0] = torch.tensor([0.2, 0.5, 0.8])[:, None]
+    points[1, 2, 0] += 0.1
+    points[1, 3, 1] += 0.03
+    neighbours = torch.tensor([[False, True, False], [True, False, True], [False, True, False]])
+    assert unsure_points(points, neighbours, 0.05).tolist() == [[False, False], [False, False], [True, True],
+                                                                [False, False]]
+    with pytest.raises(ValueError, match="two neighbours"):
+        unsure_points(points[:2], neighbours[:2, :2], 0.05)
+
+
 def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_lessons(tiny_data, tmp_path):
     mixing = TrainConfig(**{**OVERFIT.__dict__, "epochs": 8, "window": 6, "burn_in": 3, "batch_size": 2,
                             "checkpoint_every": 4, "cache_copies": 2, "freeze_vision_after": 2, "mix": 1.0})
@@ -465,6 +479,11 @@ def test_a_hand_mix_on_a_linear_table_trains_as_the_joint_mix_and_checks_its_tab
         train(_config("hsarnn"), tiny_data, tmp_path / "nan", hand, progress=False, mix_table=np.full_like(linear, np.nan))
     with pytest.raises(ValueError, match="mix_beyond"):
         dataclasses.replace(hand, mix_beyond=0.1)
+    with pytest.raises(ValueError, match="two neighbours"):  # two lessons: neither lies between two others
+        train(_config("hsarnn"), tiny_data, tmp_path / "unsure", dataclasses.replace(mixing, mix_unsure_points=0.05),
+              progress=False)
+    with pytest.raises(ValueError, match="mix_unsure_points"):
+        dataclasses.replace(mixing, mix=0.0, mix_joint_spread=0.0, mix_unsure_points=0.05)
 
 
 def test_freezing_cannot_be_moved_before_the_checkpoint(tiny_data, tmp_path):

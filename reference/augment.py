@@ -177,7 +177,7 @@ def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: to
     joints so that they lie at lambda + N(0, joint_spread) (clamped to [-beyond, 1 + beyond]) while the points and
     targets stay at lambda (TrainConfig.mix_joint_spread; zero without). With `grid` (B, T, G, D), each window's
     mixes with its partner where the hand is (TrainConfig.mix_space "hand"), the joints at lambda are read from it
-    (on_grid) instead of mixed linearly. With `unsure` (T, 2k) bool, the point coordinates at those steps of a mixed
+    (on_grid) instead of mixed linearly. With `unsure` (B, T, 2k) bool, the point coordinates it marks in a mixed
     window are mixed at a share of their own, U(0, 1) per window (TrainConfig.mix_unsure_points)."""
     b = points.shape[0]
     if not share:

@@ -303,6 +303,8 @@ class TrainConfig:
                              f"or there is no mix (mix {self.mix})")
         if self.mix_space not in ("joints", "hand"):
             raise ValueError(f"TrainConfig.mix_space: {self.mix_space!r}, expected 'joints' or 'hand'")
+        if self.mix_space == "hand" and not self.mix:
+            raise ValueError(f"TrainConfig.mix_space hand: there is no mix (mix {self.mix})")
         if self.mix_space == "hand" and self.mix_beyond:
             raise ValueError(f"TrainConfig.mix_space hand: mixes lie between two lessons; mix_beyond {self.mix_beyond} "
                              "goes past them")

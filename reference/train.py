@@ -299,15 +299,14 @@ def hand_mix_grids(table: np.ndarray | None, neighbours: torch.Tensor | None, da
                    cfg: TrainConfig) -> torch.Tensor | None:
     """The (N, N, G, T, D) normalised mixes of TrainConfig.mix_space "hand" from their raw-unit table, checked
     against the dataset and the pairs the mix draws (None for a mix of joints)."""
-    hand = cfg.mix and cfg.mix_space == "hand"
+    hand = cfg.mix_space == "hand"  # TrainConfig holds it to a mix
     if table is None:
         if hand:
             raise ValueError("TrainConfig.mix_space hand: train() was given no mix_table (the lessons' mixes where "
                              "the hand is; `hsarnn train` solves them with robot.mixes)")
         return None
     if not hand:
-        raise ValueError(f"train: a mix_table was given, but TrainConfig.mix_space is {cfg.mix_space!r} "
-                         f"(mix {cfg.mix})")
+        raise ValueError(f"train: a mix_table was given, but TrainConfig.mix_space is {cfg.mix_space!r}")
     n, steps, d = dataset.shape
     if table.ndim != 5 or table.shape[:2] != (n, n) or table.shape[3:] != (steps, d) or table.shape[2] < 2:
         raise ValueError(f"train: mix_table has shape {table.shape}, expected ({n}, {n}, G >= 2, {steps}, {d})")

@@ -16,9 +16,6 @@ from reference.config import MODEL_NAMES, PRESETS, named_config, preset
 
 def _hand_mixes(data, path):
     """train --mix-space hand: the lessons' mixes where the hand is, for the pairs the mix draws."""
-    import torch
-
-    from reference.data import normalize_joints
     from reference.train import nearest_lessons
 
     from .mixes import hand_mix_table
@@ -27,7 +24,7 @@ def _hand_mixes(data, path):
     if not names:
         raise ValueError(f"--mix-space hand: {path}: dataset.json names no joints (joint_names), which the hand's "
                          "kinematics needs")
-    pairs = nearest_lessons(torch.from_numpy(normalize_joints(data.joints, data.joint_bounds))).numpy()
+    pairs = nearest_lessons(data.joint_tensor()).numpy()  # the pairs train() draws, from the same joints
     return hand_mix_table(data.joints, pairs, names)
 
 

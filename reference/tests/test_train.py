@@ -482,6 +482,8 @@ def test_a_hand_mix_on_a_linear_table_trains_as_the_joint_mix_and_checks_its_tab
     with pytest.raises(ValueError, match="two neighbours"):  # two lessons: neither lies between two others
         train(_config("hsarnn"), tiny_data, tmp_path / "unsure", dataclasses.replace(mixing, mix_unsure_points=0.05),
               progress=False)
+    with pytest.raises(ValueError, match="mix_space hand: there is no mix"):
+        dataclasses.replace(hand, mix=0.0, mix_joint_spread=0.0)
     with pytest.raises(ValueError, match="mix_unsure_points"):
         dataclasses.replace(mixing, mix=0.0, mix_joint_spread=0.0, mix_unsure_points=0.05)
 

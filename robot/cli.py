@@ -319,7 +319,8 @@ def _collect(args: argparse.Namespace) -> None:
 def _relabel(args: argparse.Namespace) -> None:
     from .relabel import RelabelConfig, relabel
 
-    record = relabel(args.model, args.data, args.out, RelabelConfig(args.trials, args.seed, args.feedback))
+    positions = tuple(p.strip() for p in args.positions.split(",") if p.strip()) if args.positions else None
+    record = relabel(args.model, args.data, args.out, RelabelConfig(args.trials, args.seed, args.feedback, positions))
     rollouts = record["rollouts"]
     stacked = sum(r["success"] for r in rollouts)
     taught = sum(r["steps_taught"] for r in rollouts)
@@ -707,6 +708,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=5, help="trials per position")
     p.add_argument("--seed", type=int, default=100, help="the trials' seed (the evaluation's are 0 and up)")
     p.add_argument("--feedback", type=float, default=0.0, help="the blend the model is deployed with, as hsarnn eval")
+    p.add_argument("--positions", help="where the trials run, e.g. A,B,C,D,E (default: the lessons' positions); one "
+                   "between two lessons' positions is labelled from their mix where the hand is, at its share")
     p.set_defaults(func=_relabel)
 
     p = sub.add_parser("eval", help="closed-loop evaluation in the simulator at k-times speed (the paper's Table 1)")

@@ -10,6 +10,11 @@ the lesson step it aligns with (at the first of the trial's steps that align wit
 taught to close, a hand that pressed to rise back, a second cup taken late to go to the second cup's place.
 Steps in a phase that the lesson never reaches are not taught (NaN targets). No demonstration is added: the
 labels are the lessons' own joints.
+
+At a position between the lessons' (`RelabelConfig.positions`, e.g. B and D between A, C and E) the expert is the
+lessons' mix where the hand is (robot.mixes.hand_mix) of the two lessons on either side, at the position's share:
+the plan a teacher there would give if it moved as the lessons do. The trials' images are the model's own at that
+position, not borrowed from the lessons as a mixed training window's are; no lesson is taught there.
 """
 
 from __future__ import annotations
@@ -19,6 +24,9 @@ from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
+
+from .ik import ArmIK
+from .mixes import hand_mix
 
 
 def lesson_phases(fingers: np.ndarray) -> np.ndarray:
@@ -85,11 +93,41 @@ class RelabelConfig:
     trials: int = 5  # per taught position
     seed: int = 100  # the trials' seeds; keep them apart from the evaluation's (0 and up)
     feedback: float = 0.0  # the blend the model is deployed with (robot.evaluate.Feedback)
+    # where the trials run; None: the lessons' positions. One between two lessons' is labelled from their mix
+    positions: tuple[str, ...] | None = None
+
+
+def experts(joints: np.ndarray, positions: list[str], position: str,
+            names) -> list[tuple[str, int | None, np.ndarray]]:
+    """(name, lesson index or None for a mix, (T, D) joints) of each expert a trial at `position` may be labelled
+    from: the lessons taught there, or else the hand mix of every lesson at the nearest taught position on one side with every lesson at the
+    nearest on the other, at `position`'s share (robot.scene.POSITIONS)."""
+    from .scene import POSITIONS
+
+    taught = [n for n, p in enumerate(positions) if p == position]
+    if taught:
+        return [(f"lesson {n}", n, joints[n]) for n in taught]
+    if position not in POSITIONS:
+        raise ValueError(f"relabel: position {position!r} is not one of {sorted(POSITIONS)}")
+    y = POSITIONS[position]
+    below = [p for p in set(positions) if POSITIONS[p] < y]
+    above = [p for p in set(positions) if POSITIONS[p] > y]
+    if not below or not above:
+        raise ValueError(f"relabel: position {position} is not between two of the lessons' positions "
+                         f"({sorted(set(positions))}); a mix does not reach past its lessons")
+    low, high = max(below, key=POSITIONS.get), min(above, key=POSITIONS.get)
+    share = (POSITIONS[high] - y) / (POSITIONS[high] - POSITIONS[low])  # of the lesson at `low`
+    ik = ArmIK()
+    return [(f"lesson {i} x {share:.3g} + lesson {j} x {1 - share:.3g}", None,
+             hand_mix(joints[i].astype(np.float64), joints[j].astype(np.float64), np.array([share]), names, ik)[0])
+            for i in (n for n, p in enumerate(positions) if p == low)
+            for j in (n for n, p in enumerate(positions) if p == high)]
 
 
 def relabel(model_path: str | Path, lessons_path: str | Path, out: str | Path, config: RelabelConfig = RelabelConfig(),
             progress: bool = True) -> dict:
-    """The lessons and the model's relabelled 1x trials at their positions, as one dataset at `out`."""
+    """The lessons and the model's relabelled 1x trials at `config.positions` (the lessons' by default), as one
+    dataset at `out`."""
     from reference.data import Dataset, load_dataset, normalize_joints, save_dataset
 
     from .evaluate import EvalConfig, RustPolicy, deployed, run_trial
@@ -100,40 +138,44 @@ def relabel(model_path: str | Path, lessons_path: str | Path, out: str | Path, c
     if not positions:
         raise ValueError(f"{lessons_path}: dataset.json names no positions; the trials need each lesson's")
     low, high = lessons.joint_bounds
-    normal = normalize_joints(lessons.joints, lessons.joint_bounds)
-    phases = [lesson_phases(j[:, -1]) for j in lessons.joints]
+    names = lessons.meta.get("joint_names")
+    where = tuple(dict.fromkeys(config.positions or positions))
+    if any(p not in positions for p in where) and not names:
+        raise ValueError(f"{lessons_path}: dataset.json names no joint_names; a mix of lessons needs them")
+    experts_at = {p: [(name, n, j, normalize_joints(j, lessons.joint_bounds), lesson_phases(j[:, -1]))
+                      for name, n, j in experts(lessons.joints, list(positions), p, names)] for p in where}
     eval_config = EvalConfig(speed=1.0, steps=lessons.shape[1], rate_hz=lessons.meta["rate_hz"], seed=config.seed,
                              feedback=config.feedback)
     agent = deployed(RustPolicy(model_path), eval_config)
     images, joints, targets, record = [lessons.images], [lessons.joints], [lessons.joints], []
     task = StackingTask()
-    jobs = [(p, k) for p in dict.fromkeys(positions) for k in range(config.trials)]
+    jobs = [(p, k) for p in where for k in range(config.trials)]
     try:
         for position, k in tqdm(jobs, desc="relabel", unit="trial", disable=not progress):
             trial = run_trial(task, agent, position, k, eval_config, keep_frames=True)
             measured = np.clip(trial.measured, low, high).astype(np.float32)
             trial_normal, phase = normalize_joints(measured, lessons.joint_bounds), trial_phases(trial.held)
-            # the lesson at this position that the trial fits best
+            # the expert at this position that the trial fits best
             fits = []
-            for n in (i for i, p in enumerate(positions) if p == position):
-                index = align(trial_normal, normal[n], phase, phases[n])
+            for name, n, expert, expert_normal, expert_phase in experts_at[position]:
+                index = align(trial_normal, expert_normal, phase, expert_phase)
                 matched = index >= 0
-                error = (float(np.mean(((trial_normal[matched] - normal[n][index[matched]]) ** 2).sum(-1)))
+                error = (float(np.mean(((trial_normal[matched] - expert_normal[index[matched]]) ** 2).sum(-1)))
                          if matched.any() else np.inf)
-                fits.append((error, n, index))
-            error, n, index = min(fits, key=lambda f: f[0])
+                fits.append((error, name, n, expert, index))
+            error, name, n, expert, index = min(fits, key=lambda f: f[0])
             images.append(np.stack(trial.frames)[None])
             joints.append(measured[None])
-            targets.append(relabelled_targets(measured, lessons.joints[n], index)[None])
+            targets.append(relabelled_targets(measured, expert.astype(np.float32), index)[None])
             record.append({"position": position, "trial": k, "success": bool(trial.success), "reason": trial.reason,
-                           "cups_grasped": trial.cups_grasped, "lesson": n,
+                           "cups_grasped": trial.cups_grasped, "lesson": n, "expert": name,
                            "steps_taught": int((~np.isnan(targets[-1][0]).all(-1)).sum()),
                            "alignment_error": error})
     finally:
         task.close()
     meta = {**lessons.meta, "positions": list(positions) + [r["position"] for r in record],
             "relabelled": {"model": str(model_path), "lessons": str(lessons_path), "trials": config.trials,
-                           "seed": config.seed, "feedback": config.feedback, "rollouts": record},
+                           "positions": list(where), "seed": config.seed, "feedback": config.feedback, "rollouts": record},
             "provenance": f"robot.relabel: {lessons_path} and {len(record)} closed-loop trials of {model_path}"}
     dataset = Dataset(np.concatenate(images), np.concatenate(joints), lessons.joint_bounds, meta, np.concatenate(targets))
     save_dataset(dataset, out)

@@ -124,3 +124,44 @@ def test_relabel_writes_the_lessons_and_labelled_trials_that_train(demo_c, tmp_p
           "--preset", "quick", "--epochs", "1", "--threads", "1"])
     row = json.loads((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()[-1])
     assert row["epoch"] == 1 and np.isfinite(row["joint_loss"])
+
+
+def _lesson_at(y, ik):
+    """A 4-step lesson reaching down towards (0.45, y), fingers closing."""
+    from robot.ik import DOWN
+
+    seed, rows = None, []
+    for step, z in enumerate(np.linspace(0.25, 0.10, 4)):
+        seed = ik.solve([0.45, y, z], DOWN, seed=seed)
+        rows.append(np.r_[seed, 0.04 - 0.003 * step])
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("position, neighbours, share", [("D", (1, 2), 0.5), ("B", (0, 1), 0.5)])
+def test_an_untaught_position_is_labelled_from_its_neighbours_hand_mix(position, neighbours, share):
+    """At D (Y 0.05) the expert puts the hand halfway between C's (0) and E's (0.10) hands; at a taught position it
+    is the lesson itself."""
+    from robot.ik import ArmIK
+    from robot.relabel import experts
+    from robot.urdf import HAND_FRAME
+
+    ik = ArmIK()
+    names = [f"joint{i}" for i in range(1, 8)] + ["finger_joint1"]
+    joints = np.stack([_lesson_at(y, ik) for y in (-0.10, 0.0, 0.10)])
+    (name, lesson, expert), = experts(joints, ["A", "C", "E"], position, names)
+    assert lesson is None and name == f"lesson {neighbours[0]} x 0.5 + lesson {neighbours[1]} x 0.5"
+    hands = [ik.fk.forward(joints[n], HAND_FRAME, names)[0] for n in neighbours]
+    mixed = ik.fk.forward(expert, HAND_FRAME, names)[0]
+    assert np.abs(mixed - (share * hands[0] + (1 - share) * hands[1])).max() < 1e-5
+    assert np.abs(mixed[:, 1] - {"B": -0.05, "D": 0.05}[position]).max() < 1e-5
+    (name, lesson, expert), = experts(joints, ["A", "C", "E"], "C", names)
+    assert name == "lesson 1" and lesson == 1 and np.array_equal(expert, joints[1])
+
+
+def test_a_position_past_the_lessons_is_refused():
+    from robot.relabel import experts
+
+    with pytest.raises(ValueError, match="position A is not between two of the lessons' positions"):
+        experts(np.zeros((2, 4, 8)), ["C", "E"], "A", None)
+    with pytest.raises(ValueError, match="'Q' is not one of"):
+        experts(np.zeros((2, 4, 8)), ["C", "E"], "Q", None)

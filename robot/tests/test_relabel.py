@@ -165,3 +165,37 @@ def test_a_position_past_the_lessons_is_refused():
         experts(np.zeros((2, 4, 8)), ["C", "E"], "A", None)
     with pytest.raises(ValueError, match="'Q' is not one of"):
         experts(np.zeros((2, 4, 8)), ["C", "E"], "Q", None)
+
+
+def test_relabel_at_a_position_between_the_lessons_labels_from_their_mix(demo_c, tmp_path):
+    """`hsarnn relabel --positions D` with C's 60-step lesson given as the lessons at C and at E: D's trials are
+    labelled from the two lessons' hand mix (here the lesson itself, both being the same), in the lesson's order."""
+    import torch
+
+    from reference.artifact import save_artifact
+    from reference.config import named_config
+    from reference.data import Dataset, load_dataset, save_dataset
+    from reference.model import DPLModel
+    from robot.cli import main
+
+    steps = 60
+    joints = demo_c.joints[:steps].astype(np.float32)
+    span = joints.max(0) - joints.min(0) + 1e-3
+    bounds = np.stack([joints.min(0) - 0.5 * span, joints.max(0) + 0.5 * span]).astype(np.float32)
+    names = [f"joint{i}" for i in range(1, 8)] + ["finger_joint1"]
+    save_dataset(Dataset(np.stack([demo_c.images[:steps]] * 2), np.stack([joints] * 2), bounds,
+                         {"rate_hz": 10.0, "positions": ["C", "E"], "joint_names": names}), tmp_path / "lessons")
+    torch.manual_seed(0)
+    save_artifact(DPLModel(named_config("sarnn")), bounds, tmp_path / "model.safetensors")
+    main(["relabel", "--model", str(tmp_path / "model.safetensors"), "--data", str(tmp_path / "lessons"),
+          "--out", str(tmp_path / "relabelled"), "--trials", "1", "--positions", "D"])
+    data = load_dataset(tmp_path / "relabelled")
+    assert data.meta["positions"] == ["C", "E", "D"] and data.meta["relabelled"]["positions"] == ["D"]
+    (rollout,) = data.meta["relabelled"]["rollouts"]
+    assert rollout["expert"] == "lesson 0 x 0.5 + lesson 1 x 0.5" and rollout["lesson"] is None
+    labelled = ~np.isnan(data.targets[2]).all(-1)
+    assert labelled.sum() == rollout["steps_taught"] > 0
+    # the mix of a lesson with itself is the lesson, to the IK's tolerance
+    rows = [int(np.abs(joints - row).max(-1).argmin()) for row in data.targets[2][labelled]]
+    assert np.abs(data.targets[2][labelled] - joints[rows]).max() < 1e-3
+    assert rows == sorted(rows) and min(rows) >= 1

@@ -475,6 +475,18 @@ def _feasibility(args: argparse.Namespace) -> None:
     print(f"wrote {table} and {args.out / 'feasibility.json'}")
 
 
+def _tolerance(args: argparse.Namespace) -> None:
+    from .tolerance import ToleranceConfig, lessons_teacher, measure, write
+
+    millimetres = lambda text: tuple(float(v) / 1000 for v in text.split(",") if v.strip())
+    config = ToleranceConfig(args.position, args.speed, millimetres(args.dy), millimetres(args.close_z), args.seed,
+                             args.jitter)
+    teacher = lessons_teacher(args.lessons)
+    table = write(measure(teacher, config), teacher, config, args.out)
+    print(table.read_text(), end="")
+    print(f"wrote {table} and {args.out / 'tolerance.json'}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hsarnn", description="Deep predictive learning models for fast robot motion.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -755,6 +767,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=3, help="seeded trials per position and speed")
     p.add_argument("--jitter", type=float, default=0.003, help="cup placement variation (m)")
     p.set_defaults(func=_feasibility)
+
+    p = sub.add_parser("tolerance", help="the hand errors at a grasp the task forgives: the teacher of a set of "
+                       "lessons with its second and third grasps moved along Y and its hand moved up or down while "
+                       "the fingers close (success, cups lifted with the held one)")
+    p.add_argument("--lessons", required=True, type=Path, help="a dataset of robot.collect: its teacher's settings")
+    p.add_argument("--out", required=True, type=Path, help="directory for tolerance.json and table.md")
+    p.add_argument("--position", default="D")
+    p.add_argument("--speed", type=float, default=1.0)
+    p.add_argument("--dy", default="0,6,10,14", help="mm along world Y, every grasp after the first")
+    p.add_argument("--close-z", default="7,0,-2,-4", help="mm up (+) or down (-) while the fingers close")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jitter", type=float, default=0.003, help="cup placement variation (m)")
+    p.set_defaults(func=_tolerance)
 
     p = sub.add_parser("synth", help="write a synthetic EIPL-layout dataset (a stand-in until the simulator exists)")
     p.add_argument("--out", required=True, type=Path)

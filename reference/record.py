@@ -66,6 +66,34 @@ def training_record(run_dir: str | os.PathLike) -> dict:
 WEIGHTS = ("best", "latest", "checkpoint")
 
 
+def _deploy(feedback: float, joints, joint_dim: int) -> dict:
+    """A record's "deploy": the share of its own previous command in the joint input, at `joints` (None: all)."""
+    if not 0.0 <= feedback <= 1.0:
+        raise ValueError(f"feedback: {feedback} is not in [0, 1]")
+    if any(not 0 <= j < joint_dim for j in joints or ()):
+        raise ValueError(f"feedback_joints: {list(joints)} names a joint outside the model's {joint_dim}")
+    return {"feedback": feedback, "feedback_joints": list(joints or []) or None}
+
+
+def redeploy(model: str | os.PathLike, feedback: float, feedback_joints: tuple[int, ...] | None,
+             reason: str) -> Path:
+    """A shipped model's record (MODEL.json beside MODEL.safetensors) given a new joint-input blend to be run with;
+    the blend it replaces goes to its "deploy_history" with the date and `reason`. The weights are not touched."""
+    path = Path(model).with_suffix(".json")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing (a shipped model's record, written by `hsarnn ship`)")
+    record = json.loads(path.read_text())
+    if not reason.strip():
+        raise ValueError(f"{path}: a new blend needs a reason, to be kept in its deploy_history")
+    new = _deploy(feedback, feedback_joints, record["model_config"]["joint_dim"])
+    history = record.setdefault("deploy_history", [])
+    history.append({"deploy": record.get("deploy"), "replaced_by": new, "reason": reason,
+                    "date": datetime.date.today().isoformat()})
+    record["deploy"] = new
+    write_atomically(path, lambda tmp: tmp.write_text(json.dumps(record, indent=1) + "\n"))
+    return path
+
+
 def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "best",
          feedback: float | None = None, feedback_joints: tuple[int, ...] | None = None) -> tuple[Path, Path]:
     """A run's weights -> OUT.safetensors, and its record -> OUT.json. `weights`: "best" (the best closed-loop
@@ -90,13 +118,8 @@ def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "bes
         last_epoch = None
     train_config = record["train_config"]
     share = train_config.get("feedback", 0.0) if feedback is None else feedback
-    if not 0.0 <= share <= 1.0:
-        raise ValueError(f"feedback: {share} is not in [0, 1]")
     joints = train_config.get("feedback_joints") if feedback_joints is None else feedback_joints
-    dim = record["model_config"]["joint_dim"]
-    if any(not 0 <= j < dim for j in joints or ()):
-        raise ValueError(f"feedback_joints: {list(joints)} names a joint outside the model's {dim}")
-    record["deploy"] = {"feedback": share, "feedback_joints": list(joints or []) or None}
+    record["deploy"] = _deploy(share, joints, record["model_config"]["joint_dim"])
     record["weights"] = weights
     record["weights_epoch"] = {"best": best_epoch, "checkpoint": last_epoch,
                                "latest": max((c["epoch"] for c in checks), default=None)}[weights]

@@ -97,6 +97,13 @@ def _ship(args: argparse.Namespace) -> None:
         print(f"wrote {path}")
 
 
+def _deploy(args: argparse.Namespace) -> None:
+    from reference.record import redeploy
+
+    joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
+    print(f"wrote {redeploy(args.model, args.feedback, joints, args.reason)}")
+
+
 def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], trials: int, seed: int = 0,
                  feedback: float = 0.0, feedback_joints: tuple[int, ...] | None = None) -> dict[str, float]:
     """`hsarnn eval --seed SEED [--feedback F --feedback-joints J]` of the artifact at each speed on `positions`, each
@@ -610,6 +617,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--feedback-joints", metavar="I,J,...", help="the joints that blend takes (default: those it was "
                    "trained to feed back, --feedback-joints; the others read measured joints)")
     p.set_defaults(func=_ship)
+
+    p = sub.add_parser("deploy", help="give a shipped model's record a new joint-input blend to be run with (`hsarnn "
+                       "eval` and `sweep` read it); the one it replaces is kept in its deploy_history")
+    p.add_argument("model", type=Path, help="MODEL.safetensors, its record MODEL.json beside it")
+    p.add_argument("--feedback", required=True, type=float, help="the share of its own previous command in the input")
+    p.add_argument("--feedback-joints", metavar="I,J,...", help="the joints that blend takes (default: every joint)")
+    p.add_argument("--reason", required=True, help="why, with the measurement; kept in the record")
+    p.set_defaults(func=_deploy)
 
     p = sub.add_parser("export", help="write the single-file .safetensors artifact of a checkpoint")
     p.add_argument("checkpoint", type=Path, help="RUN_DIR/checkpoint, or RUN_DIR")

@@ -129,6 +129,9 @@ def test_ship_records_the_joints_its_blend_takes_for_eval(tmp_path, capsys):
     assert recorded_blend(out.with_suffix(".safetensors")) == (1.0, (7,))
     assert main(["ship", "models/wip/sarnnst_own", "--out", str(out), "--feedback-joints", "8"]) == 2
     assert "feedback_joints: [8] names a joint outside the model's 8" in capsys.readouterr().err
+    # `hsarnn deploy` gives the shipped record another blend, which eval then reads
+    assert main(["deploy", str(out.with_suffix(".safetensors")), "--feedback", "0.75", "--reason", "a test"]) == 0
+    assert recorded_blend(out.with_suffix(".safetensors")) == (0.75, None)
 
 
 @pytest.mark.parametrize("backend", ["rust", "torch"])

@@ -100,15 +100,17 @@ class RelabelConfig:
 def experts(joints: np.ndarray, positions: list[str], position: str,
             names) -> list[tuple[str, int | None, np.ndarray]]:
     """(name, lesson index or None for a mix, (T, D) joints) of each expert a trial at `position` may be labelled
-    from: the lessons taught there, or else the hand mix of every lesson at the nearest taught position on one side with every lesson at the
-    nearest on the other, at `position`'s share (robot.scene.POSITIONS)."""
+    from: the lessons taught there, or else the hand mix of every lesson at the nearest taught position on one side
+    with every lesson at the nearest on the other, at `position`'s share (robot.scene.POSITIONS)."""
     from .scene import POSITIONS
 
     taught = [n for n, p in enumerate(positions) if p == position]
     if taught:
         return [(f"lesson {n}", n, joints[n]) for n in taught]
-    if position not in POSITIONS:
-        raise ValueError(f"relabel: position {position!r} is not one of {sorted(POSITIONS)}")
+    unknown = sorted({position, *positions} - set(POSITIONS))
+    if unknown:
+        raise ValueError(f"relabel: position {unknown[0]!r} is not one of {sorted(POSITIONS)}; a mix needs to know "
+                         f"where the lessons' stacks stood")
     y = POSITIONS[position]
     below = [p for p in set(positions) if POSITIONS[p] < y]
     above = [p for p in set(positions) if POSITIONS[p] > y]

@@ -199,3 +199,5 @@ def test_relabel_at_a_position_between_the_lessons_labels_from_their_mix(demo_c,
     rows = [int(np.abs(joints - row).max(-1).argmin()) for row in data.targets[2][labelled]]
     assert np.abs(data.targets[2][labelled] - joints[rows]).max() < 1e-3
     assert rows == sorted(rows) and min(rows) >= 1
+    with pytest.raises(ValueError, match="'lab' is not one of"):
+        experts(np.zeros((2, 4, 8)), ["C", "lab"], "D", None)

@@ -165,6 +165,8 @@ def test_a_position_past_the_lessons_is_refused():
         experts(np.zeros((2, 4, 8)), ["C", "E"], "A", None)
     with pytest.raises(ValueError, match="'Q' is not one of"):
         experts(np.zeros((2, 4, 8)), ["C", "E"], "Q", None)
+    with pytest.raises(ValueError, match="'lab' is not one of"):
+        experts(np.zeros((2, 4, 8)), ["C", "lab"], "D", None)
 
 
 def test_relabel_at_a_position_between_the_lessons_labels_from_their_mix(demo_c, tmp_path):
@@ -199,5 +201,3 @@ def test_relabel_at_a_position_between_the_lessons_labels_from_their_mix(demo_c,
     rows = [int(np.abs(joints - row).max(-1).argmin()) for row in data.targets[2][labelled]]
     assert np.abs(data.targets[2][labelled] - joints[rows]).max() < 1e-3
     assert rows == sorted(rows) and min(rows) >= 1
-    with pytest.raises(ValueError, match="'lab' is not one of"):
-        experts(np.zeros((2, 4, 8)), ["C", "lab"], "D", None)

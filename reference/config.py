@@ -223,6 +223,8 @@ class TrainConfig:
     # In closed loop the joints come from the model itself, and a core that interpolates on mixed inputs when
     # teacher forced still snapped to its nearest lesson on its own joints (README, "The ladder", twenty-seventh
     # sitting); at 1 the mixed windows are learnt as the closed loop runs them, so the points must carry the share.
+    # It follows the run's feedback schedule (feedback_start, feedback_ramp_epochs), so that a run from scratch is
+    # teacher forced until it has something of its own to feed back.
     mix_feedback: float | None = None
     # With a mix, each window's input joints lie at lambda + N(0, this) between its two lessons (clamped to the range
     # lambda is drawn from) while its points and targets stay at lambda: the joints then no longer say which lesson

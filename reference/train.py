@@ -52,14 +52,19 @@ def learning_rate(epoch: int, cfg: TrainConfig) -> float:
     return cfg.lr * (cfg.lr_final_factor + (1.0 - cfg.lr_final_factor) * 0.5 * (1.0 + math.cos(math.pi * progress)))
 
 
-def feedback_share(epoch: int, cfg: TrainConfig) -> float:
-    """The share of the model's own prediction in an epoch's joint input: none before `feedback_start`, then a
-    linear ramp to `feedback` over `feedback_ramp_epochs` (at once without a ramp)."""
+def feedback_ramp(epoch: int, cfg: TrainConfig) -> float:
+    """How far an epoch is into the feedback schedule: 0 before `feedback_start`, then linearly to 1 over
+    `feedback_ramp_epochs` (at once without a ramp). The run's feedback and the mixed windows' (mix_feedback) follow it."""
     if epoch < cfg.feedback_start:
         return 0.0
     if not cfg.feedback_ramp_epochs:
-        return cfg.feedback
-    return cfg.feedback * min(1.0, (epoch + 1 - cfg.feedback_start) / cfg.feedback_ramp_epochs)
+        return 1.0
+    return min(1.0, (epoch + 1 - cfg.feedback_start) / cfg.feedback_ramp_epochs)
+
+
+def feedback_share(epoch: int, cfg: TrainConfig) -> float:
+    """The share of the model's own prediction in an epoch's joint input: `feedback` along its schedule (feedback_ramp)."""
+    return cfg.feedback * feedback_ramp(epoch, cfg)
 
 
 def point_loss_ramp(epoch: int, ramp_epochs: int) -> float:
@@ -719,7 +724,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                                                                   cfg.mix_joint_spread, cfg.mix_beyond, grid,
                                                                   None if unsure is None else unsure[span])
                     if cfg.mix_feedback is not None:
-                        window_feedback = mixed_window_feedback(feedback, mixed, cfg.mix_feedback, d).to(device)
+                        window_feedback = mixed_window_feedback(feedback, mixed, cfg.mix_feedback * feedback_ramp(epoch, cfg),
+                                                                 d).to(device)
                 points = shifted_points(points, cfg, gen)
                 x_joints, joints = stalled_fingers(joints, held, cfg, gen)
                 x_joints = x_joints + offset

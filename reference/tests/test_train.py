@@ -13,8 +13,8 @@ from reference.augment import stalled_fingers
 from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
 from reference.data import Dataset
 from reference.rollout import rollout
-from reference.train import (CheckpointError, feedback_share, learning_rate, load_checkpoint, mix_partners, nearest_lessons,
-                             point_loss_ramp, train, unsure_points)
+from reference.train import (CheckpointError, feedback_ramp, feedback_share, learning_rate, load_checkpoint, mix_partners,
+                             nearest_lessons, point_loss_ramp, train, unsure_points)
 
 # No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
 OVERFIT = TrainConfig(epochs=200, lr=1e-2, batch_size=2, point_loss_ramp_epochs=1, image_noise_std=0.0, joint_noise_std=0.0,
@@ -501,6 +501,13 @@ def test_feedback_share_ramps_in_from_its_start():
     assert {e: feedback_share(e, cfg) for e in expected} == pytest.approx(expected, rel=1e-12)
     assert feedback_share(3, TrainConfig(feedback=0.5)) == 0.5  # no ramp: at once
     assert feedback_share(3, TrainConfig()) == 0.0  # teacher forcing by default, as EIPL
+
+
+def test_the_mixed_windows_follow_the_feedback_schedule_even_without_feedback_of_their_own():
+    cfg = TrainConfig(feedback_start=10, feedback_ramp_epochs=4)  # the run feeds nothing back, its mixed windows may
+    expected = {0: 0.0, 9: 0.0, 10: 0.25, 12: 0.75, 13: 1.0, 100: 1.0}
+    assert {e: feedback_ramp(e, cfg) for e in expected} == pytest.approx(expected, rel=1e-12)
+    assert feedback_ramp(0, TrainConfig()) == 1.0
 
 
 def test_feedback_switched_on_at_resume_equals_one_set_from_the_start(tiny_data, tmp_path):

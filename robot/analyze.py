@@ -32,10 +32,11 @@ def _model_order(models) -> list[str]:
 
 def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_URDF, frame: str = HAND_FRAME,
             source: str = "commanded", progress: bool = True, lesson: str | Path | None = None) -> dict:
-    """With `lesson` (the dataset the models learned), also each trial's releases against the lesson's
-    (robot.releases) as releases.json and releases.md."""
+    """Each trial's closes (robot.closes) as closes.json and closes.md; with `lesson` (the dataset the models
+    learned), also each trial's releases against the lesson's (robot.releases) as releases.json and releases.md."""
     import hsarnn
 
+    from . import closes as closing
     from .releases import lessons_by_position, markdown, position_releases
 
     if source not in SOURCES:
@@ -47,6 +48,7 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
     hands: dict[str, dict[str, np.ndarray]] = defaultdict(dict)  # position -> model -> (trials, T, 3) of `source`
     lessons = lessons_by_position(lesson) if lesson is not None else None
     releases: dict[str, dict[str, list[dict]]] = defaultdict(dict)
+    grasps: dict[str, dict[str, list[dict]]] = defaultdict(dict)
     for path in tqdm(find_trials(trajectories), desc="analyze", unit="file", disable=not progress):
         trials = read_trials(path)
         entry = {"trials": int(trials.commanded.shape[0]), "steps": int(trials.commanded.shape[1]), "rate_hz": trials.rate_hz}
@@ -63,6 +65,8 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
         if source not in entry:
             raise ValueError(f"{path}: has no {source} joints to plot (--source)")
         results[trials.model][trials.position] = entry
+        if trials.measured is not None:
+            grasps[trials.model][trials.position] = closing.position_closes(kinematics, trials, frame)
         if lessons is not None and trials.position in lessons and trials.measured is not None:
             releases[trials.model][trials.position] = position_releases(kinematics, trials, lessons[trials.position], frame)
     models = _model_order(results)
@@ -77,6 +81,9 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
     summary["figures"] = [_plot_position(p, hands[p], out) for p in positions]
     (out / "spread.json").write_text(json.dumps(summary, indent=1) + "\n")
     (out / "spread.md").write_text(markdown_table(summary["table_mm"], positions))
+    by_model = {m: dict(sorted(grasps[m].items())) for m in _model_order(grasps)}
+    (out / "closes.json").write_text(json.dumps(by_model, indent=1) + "\n")
+    (out / "closes.md").write_text(closing.markdown(by_model))
     if lessons is not None:
         ordered = {m: dict(sorted(releases[m].items())) for m in _model_order(releases)}
         (out / "releases.json").write_text(json.dumps(ordered, indent=1) + "\n")

@@ -302,6 +302,7 @@ def _analyze(args: argparse.Namespace) -> None:
     print((args.out / "spread.md").read_text(), end="")
     if args.lesson is not None:
         print(f"wrote {args.out / 'releases.md'}: each release against the lesson's")
+    print(f"wrote {args.out / 'closes.md'}: where the hand closes at each grasp, against the stack")
     print(f"wrote {args.out / 'spread.json'} and {', '.join(summary['figures'])}")
 
 
@@ -692,7 +693,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("analyze", help="hand trajectories via FK and their spread across trials (YZ plane)")
     p.add_argument("--trajectories", required=True, type=Path, help="directory of <model>/<position>.npz trial files")
-    p.add_argument("--out", required=True, type=Path, help="directory for spread.json, spread.md and hand_yz_<position>.png")
+    p.add_argument("--out", required=True, type=Path, help="directory for spread.json, spread.md, hand_yz_<position>.png "
+                   "and closes.md (the hand at each grasp against the stack)")
     p.add_argument("--urdf", type=Path, default=ARM_URDF, help="robot description (default: the project's arm)")
     p.add_argument("--frame", default=HAND_FRAME, help="hand frame (a link of the URDF)")
     p.add_argument("--source", default="commanded", choices=("commanded", "measured"), help="joints drawn in the figures")

@@ -66,6 +66,9 @@ def test_analyze_writes_numbers_and_figures(tmp_path):
     assert summary["models"]["sarnn"]["A"]["success_rate"] == pytest.approx(20 / 30)
     assert len(summary["models"]["sarnnst"]["C"]["commanded"]["per_step_spread_mm"]) == 60
     assert "| sarnnst |" in (tmp_path / "out" / "spread.md").read_text()
+    closes = json.loads((tmp_path / "out" / "closes.json").read_text())  # every trial of the measured joints
+    assert {m: {p: len(t) for p, t in by.items()} for m, by in closes.items()} == {m: {"A": 30, "C": 30} for m in closes}
+    assert sorted(closes) == ["sarnn", "sarnnst"] and "**sarnn at A**" in (tmp_path / "out" / "closes.md").read_text()
 
 
 def test_bad_trajectory_files_are_refused_naming_the_file(tmp_path):

@@ -49,26 +49,31 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
     lessons = lessons_by_position(lesson) if lesson is not None else None
     releases: dict[str, dict[str, list[dict]]] = defaultdict(dict)
     grasps: dict[str, dict[str, list[dict]]] = defaultdict(dict)
+    lesson_hands: dict[str, np.ndarray] = {}  # position -> (T, 3), computed once per position
     for path in tqdm(find_trials(trajectories), desc="analyze", unit="file", disable=not progress):
         trials = read_trials(path)
         entry = {"trials": int(trials.commanded.shape[0]), "steps": int(trials.commanded.shape[1]), "rate_hz": trials.rate_hz}
         if trials.success is not None:
             entry["success_rate"] = float(trials.success.mean())
+        hand_of = {}  # source -> (trials, T, 3)
         for name in SOURCES:
             joints = getattr(trials, name)
             if joints is None:
                 continue
-            hand = hand_positions(kinematics, trials, joints, frame)
-            entry[name] = yz_spread(hand).to_json()
-            if name == source:
-                hands[trials.position][trials.model] = hand
+            hand_of[name] = hand_positions(kinematics, trials, joints, frame)
+            entry[name] = yz_spread(hand_of[name]).to_json()
         if source not in entry:
             raise ValueError(f"{path}: has no {source} joints to plot (--source)")
+        hands[trials.position][trials.model] = hand_of[source]
         results[trials.model][trials.position] = entry
-        if trials.measured is not None:
-            grasps[trials.model][trials.position] = closing.position_closes(kinematics, trials, frame)
-        if lessons is not None and trials.position in lessons and trials.measured is not None:
-            releases[trials.model][trials.position] = position_releases(kinematics, trials, lessons[trials.position], frame)
+        if "measured" in hand_of:
+            grasps[trials.model][trials.position] = closing.position_closes(trials, hand_of["measured"])
+        if lessons is not None and trials.position in lessons and "measured" in hand_of:
+            lesson = lessons[trials.position]
+            if trials.position not in lesson_hands:
+                lesson_hands[trials.position] = hand_positions(kinematics, trials, lesson[None], frame)[0]
+            releases[trials.model][trials.position] = position_releases(
+                trials, hand_of["measured"], lesson, lesson_hands[trials.position])
     models = _model_order(results)
     positions = sorted({p for m in results.values() for p in m})
     summary = {

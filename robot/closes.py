@@ -43,13 +43,11 @@ def trial_closes(hand: np.ndarray, fingers: np.ndarray, stack_y: float, window: 
     return rows
 
 
-def position_closes(kinematics, trials: TrialSet, frame: str) -> list[dict]:
-    """Every trial of one model at one position; the stack's Y is the position's (its jitter is not recorded)."""
-    from .analyze import hand_positions
-
+def position_closes(trials: TrialSet, hands: np.ndarray) -> list[dict]:
+    """Every trial of one model at one position, `hands` (trials, T, 3) being the FK of its measured joints; the
+    stack's Y is the position's (its jitter is not recorded)."""
     if trials.position not in POSITIONS:
         raise ValueError(f"trials of {trials.model}: position {trials.position!r} is none of {sorted(POSITIONS)}")
-    hands = hand_positions(kinematics, trials, trials.measured, frame)
     window = max(1, int(round(SINK_WINDOW_S * trials.rate_hz)))
     success = trials.success if trials.success is not None else [None] * len(hands)
     return [{"success": None if ok is None else bool(ok),

@@ -38,12 +38,9 @@ def trial_releases(hand: np.ndarray, fingers: np.ndarray, lesson_hand: np.ndarra
     return {"steps": steps, "lesson_steps": lesson, "offsets_mm": offsets}
 
 
-def position_releases(kinematics, trials: TrialSet, lesson: np.ndarray, frame: str) -> list[dict]:
-    """Every trial of one model at one position against the lesson (T, D) measured joints of that position."""
-    from .analyze import hand_positions
-
-    hands = hand_positions(kinematics, trials, trials.measured, frame)
-    lesson_hand = hand_positions(kinematics, trials, lesson[None], frame)[0]
+def position_releases(trials: TrialSet, hands: np.ndarray, lesson: np.ndarray, lesson_hand: np.ndarray) -> list[dict]:
+    """Every trial of one model at one position against the lesson (T, D) measured joints of that position;
+    `hands` (trials, T, 3) and `lesson_hand` (T, 3) are the FK of the trials' measured joints and of the lesson's."""
     success = trials.success if trials.success is not None else [None] * len(hands)
     return [{"success": None if ok is None else bool(ok),
              **trial_releases(hand, joints[:, FINGER], lesson_hand, lesson[:, FINGER])}

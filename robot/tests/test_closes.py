@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from robot.closes import close_steps, position_closes, trial_closes
+from robot.analyze import hand_positions
 from robot.fk_pinocchio import PinocchioFK
 from robot.scene import POSITIONS
 from robot.synthetic import nominal_path
@@ -34,7 +35,7 @@ def test_closes_follow_the_hand_by_independent_kinematics():
     trial[:, 7] = np.where((np.arange(steps) // 15) % 2 == 1, 0.03, 0.04)  # closes at 15 and 45
     names = tuple(read_joints(ARM_URDF).names)
     trials = TrialSet("m", "D", trial[None], trial[None], names, np.array([True]), 30.0)
-    (got,) = position_closes(hsarnn.Kinematics(str(ARM_URDF)), trials, HAND_FRAME)
+    (got,) = position_closes(trials, hand_positions(hsarnn.Kinematics(str(ARM_URDF)), trials, trial[None], HAND_FRAME))
     assert [c["step"] for c in got["closes"]] == [15, 45] and got["success"] is True
     hand = PinocchioFK(ARM_URDF).forward(trial, HAND_FRAME)[0]
     for c in got["closes"]:
@@ -45,9 +46,7 @@ def test_closes_follow_the_hand_by_independent_kinematics():
 
 
 def test_a_position_off_the_line_is_refused():
-    import hsarnn
-
     trial = nominal_path(5)
     trials = TrialSet("m", "F", trial[None], trial[None], tuple(read_joints(ARM_URDF).names), None, 10.0)
     with pytest.raises(ValueError, match="position 'F'"):
-        position_closes(hsarnn.Kinematics(str(ARM_URDF)), trials, HAND_FRAME)
+        position_closes(trials, np.zeros((1, 5, 3)))

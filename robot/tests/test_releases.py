@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from robot.analyze import hand_positions
 from robot.fk_pinocchio import PinocchioFK
 from robot.releases import position_releases, release_steps, trial_releases
 from robot.synthetic import nominal_path
@@ -35,7 +36,9 @@ def test_release_offsets_follow_the_hand_by_independent_kinematics():
     trial[:, 0] += 0.02  # the base turned: the hand is elsewhere at every release
     names = tuple(read_joints(ARM_URDF).names)
     trials = TrialSet("m", "A", trial[None], trial[None], names, np.array([False]), 10.0)
-    (got,) = position_releases(hsarnn.Kinematics(str(ARM_URDF)), trials, lesson, HAND_FRAME)
+    kinematics = hsarnn.Kinematics(str(ARM_URDF))
+    (got,) = position_releases(trials, hand_positions(kinematics, trials, trial[None], HAND_FRAME), lesson,
+                               hand_positions(kinematics, trials, lesson[None], HAND_FRAME)[0])
     assert got["steps"] == got["lesson_steps"] == [30]
     fk = PinocchioFK(ARM_URDF)
     expected = (fk.forward(trial[30:31], HAND_FRAME)[0] - fk.forward(lesson[30:31], HAND_FRAME)[0])[0] * 1000

@@ -261,6 +261,9 @@ class TrainConfig:
     # that leave the run (closed-loop checks, best.safetensors, latest.safetensors, an exported checkpoint) are
     # the average's, while training goes on with its own.
     ema: float = 0.0
+    # The gradients' global norm is scaled down to this before each step (0: never). Not in EIPL: a run fed
+    # back on its own outputs at a high lr can meet a batch whose gradient is many times the usual (see README).
+    grad_clip: float = 0.0
     # "eipl": xavier-uniform conv, conv-transpose and linear weights, zero biases, LSTM input weights xavier and
     # recurrent weights orthogonal; "torch": PyTorch's defaults
     init: Literal["eipl", "torch"] = "eipl"
@@ -345,6 +348,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.action_weight: {self.action_weight} is not positive")
         if self.finger_stall < 0:
             raise ValueError(f"TrainConfig.finger_stall: {self.finger_stall} is negative")
+        if self.grad_clip < 0:
+            raise ValueError(f"TrainConfig.grad_clip: {self.grad_clip} is negative")
         if not 0.0 <= self.ema < 1.0:
             raise ValueError(f"TrainConfig.ema: {self.ema} is not in [0, 1)")
         if self.freeze_vision_after < 0 or self.cache_copies < 1:

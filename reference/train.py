@@ -211,6 +211,15 @@ def point_cache(model: DPLModel, images: torch.Tensor, joints: torch.Tensor, cfg
     return torch.stack(copies)
 
 
+def clipped_step(optimizer: torch.optim.Optimizer, clip: float) -> float:
+    """One optimiser step on the gradients already computed, their global norm first scaled down to `clip` when it
+    is above (TrainConfig.grad_clip; 0: never); returns the norm before any scaling."""
+    params = [p for group in optimizer.param_groups for p in group["params"] if p.grad is not None]
+    norm = float(torch.nn.utils.clip_grad_norm_(params, clip if clip else float("inf")))
+    optimizer.step()
+    return norm
+
+
 def ignore_points(model: DPLModel, optimizer: torch.optim.Adam, cache: torch.Tensor, points: tuple[int, ...],
                   average: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
     """TrainConfig.ignored_points: the core's input weights from those attention points set to zero, their mean
@@ -699,7 +708,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             ignored = ignore_points(model, optimizer, cache, cfg.ignored_points, average).to(device)
             unsure = unsure_points(cache.mean(dim=0), neighbours, cfg.mix_unsure_points) \
                 if cfg.mix_unsure_points else None
-        frames = 0
+        frames, grad_norm = 0, 0.0
         for batch in batches:
             warm = min(min(start for _, start in batch), cfg.burn_in)
             sequences = torch.tensor([i for i, _ in batch])
@@ -767,7 +776,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
             loss = weighted_loss(parts, cfg, ramp)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            optimizer.step()
+            grad_norm = max(grad_norm, clipped_step(optimizer, cfg.grad_clip))
             with torch.no_grad():
                 for mean, value in averaged:
                     mean.lerp_(value, 1.0 - cfg.ema)
@@ -792,7 +801,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                 os.replace(run.latest, run.best)
         if rank == 0:
             with run.metrics.open("a") as fh:
-                fh.write(json.dumps({"epoch": epoch + 1, **sums, "point_weight": ramp, "feedback": share,
+                fh.write(json.dumps({"epoch": epoch + 1, **sums, "grad_norm_max": grad_norm, "point_weight": ramp,
+                                     "feedback": share,
                                      "lr": optimizer.param_groups[0]["lr"],
                                      "vision_frozen": frozen, "seconds": elapsed,
                                      "frames_per_second": frames / elapsed,

@@ -54,7 +54,7 @@ def _train(args: argparse.Namespace) -> None:
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
                  feedback_joints=None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints"),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
-                 init_from=args.init_from, ema=args.ema, point_shift=args.point_shift, mix=args.mix,
+                 init_from=args.init_from, ema=args.ema, grad_clip=args.grad_clip, point_shift=args.point_shift, mix=args.mix,
                  mix_feedback=args.mix_feedback, mix_joint_spread=args.mix_joint_spread,
                  start_windows=args.start_windows, mix_beyond=args.mix_beyond, mix_space=args.mix_space,
                  mix_unsure_points=args.mix_unsure_points,
@@ -530,6 +530,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: --st-sigma's)")
     p.add_argument("--ema", type=float, help="decay per update of a moving average of the weights, which the checks, "
                    "best.safetensors and an exported checkpoint then use (0: none, the default)")
+    p.add_argument("--grad-clip", type=float, help="scale the gradients' global norm down to this before each "
+                   "step (0: never, the default; not in EIPL); metrics.jsonl logs each epoch's largest norm, unclipped")
     p.add_argument("--point-shift", type=float, help="while the vision is frozen, move each window's attention points "
                    "by a constant N(0, S) per coordinate ([0, 1] scale), the joints unchanged (0: none, the default)")
     p.add_argument("--point-glitch", type=float, help="while the vision is frozen, each attention point the core "

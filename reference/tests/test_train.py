@@ -13,8 +13,8 @@ from reference.augment import stalled_fingers
 from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
 from reference.data import Dataset
 from reference.rollout import rollout
-from reference.train import (CheckpointError, feedback_ramp, feedback_share, learning_rate, load_checkpoint, mix_partners,
-                             nearest_lessons, point_loss_ramp, train, unsure_points)
+from reference.train import (CheckpointError, clipped_step, feedback_ramp, feedback_share, learning_rate, load_checkpoint,
+                             mix_partners, nearest_lessons, point_loss_ramp, train, unsure_points)
 
 # No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
 OVERFIT = TrainConfig(epochs=200, lr=1e-2, batch_size=2, point_loss_ramp_epochs=1, image_noise_std=0.0, joint_noise_std=0.0,
@@ -833,3 +833,25 @@ def test_action_weight_weighs_the_steps_where_a_joint_jumps_and_no_other(name):
     torch.testing.assert_close(weighted, (terms * expected[0]).mean())
     with pytest.raises(ValueError, match="action_weight"):
         TrainConfig(action_weight=0.0)
+
+
+@pytest.mark.parametrize("clip, moved", [(0.0, [3.0, 4.0, 0.0]), (10.0, [3.0, 4.0, 0.0]), (1.0, [0.6, 0.8, 0.0])])
+def test_clipped_step_scales_the_gradient_to_the_clip(clip, moved):
+    weight = torch.zeros(3, requires_grad=True)
+    optimizer = torch.optim.SGD([weight], lr=1.0)
+    (torch.tensor([3.0, 4.0, 0.0]) @ weight).backward()  # gradient (3, 4, 0): norm 5
+    assert clipped_step(optimizer, clip) == pytest.approx(5.0)
+    assert (-weight).detach().tolist() == pytest.approx(moved)
+
+
+def test_grad_clip_is_logged_and_changes_the_run(tiny_data, tmp_path):
+    free = train(_config("sarnn"), tiny_data, tmp_path / "free", SHORT, progress=False)
+    clipped = train(_config("sarnn"), tiny_data, tmp_path / "clip", TrainConfig(**{**SHORT.__dict__, "grad_clip": 1e-3}),
+                    progress=False)
+    norms = [[json.loads(line)["grad_norm_max"] for line in (tmp_path / run / "metrics.jsonl").read_text().splitlines()]
+             for run in ("free", "clip")]
+    assert len(norms[0]) == len(norms[1]) == SHORT.epochs
+    assert min(norms[1]) > 1e-3  # logged before clipping: a clipped norm would read 1e-3 at most
+    assert not torch.equal(free.model.joint_head[0].weight, clipped.model.joint_head[0].weight)
+    with pytest.raises(ValueError, match="grad_clip"):
+        TrainConfig(grad_clip=-1.0)

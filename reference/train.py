@@ -215,9 +215,11 @@ def clipped_step(optimizer: torch.optim.Optimizer, clip: float) -> float:
     """One optimiser step on the gradients already computed, their global norm first scaled down to `clip` when it
     is above (TrainConfig.grad_clip; 0: never); returns the norm before any scaling."""
     params = [p for group in optimizer.param_groups for p in group["params"] if p.grad is not None]
-    norm = float(torch.nn.utils.clip_grad_norm_(params, clip if clip else float("inf")))
+    norm = torch.nn.utils.get_total_norm([p.grad for p in params])
+    if clip:  # without a clip the gradients are left untouched, not multiplied by 1
+        torch.nn.utils.clip_grads_with_norm_(params, clip, norm)
     optimizer.step()
-    return norm
+    return float(norm)
 
 
 def ignore_points(model: DPLModel, optimizer: torch.optim.Adam, cache: torch.Tensor, points: tuple[int, ...],
@@ -802,8 +804,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         if rank == 0:
             with run.metrics.open("a") as fh:
                 fh.write(json.dumps({"epoch": epoch + 1, **sums, "grad_norm_max": grad_norm, "point_weight": ramp,
-                                     "feedback": share,
-                                     "lr": optimizer.param_groups[0]["lr"],
+                                     "feedback": share, "lr": optimizer.param_groups[0]["lr"],
                                      "vision_frozen": frozen, "seconds": elapsed,
                                      "frames_per_second": frames / elapsed,
                                      **{f"closed_loop_{k}": v for k, v in evaluated.items()}}) + "\n")

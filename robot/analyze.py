@@ -66,14 +66,15 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
             raise ValueError(f"{path}: has no {source} joints to plot (--source)")
         hands[trials.position][trials.model] = hand_of[source]
         results[trials.model][trials.position] = entry
-        if "measured" in hand_of:
-            grasps[trials.model][trials.position] = closing.position_closes(trials, hand_of["measured"])
-        if lessons is not None and trials.position in lessons and "measured" in hand_of:
+        measured = hand_of.get("measured")
+        if measured is not None:
+            grasps[trials.model][trials.position] = closing.position_closes(trials, measured)
+        if measured is not None and lessons is not None and trials.position in lessons:
             lesson = lessons[trials.position]
             if trials.position not in lesson_hands:
                 lesson_hands[trials.position] = hand_positions(kinematics, trials, lesson[None], frame)[0]
-            releases[trials.model][trials.position] = position_releases(
-                trials, hand_of["measured"], lesson, lesson_hands[trials.position])
+            releases[trials.model][trials.position] = position_releases(trials, measured, lesson,
+                                                                        lesson_hands[trials.position])
     models = _model_order(results)
     positions = sorted({p for m in results.values() for p in m})
     summary = {

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from robot.closes import close_steps, position_closes, trial_closes
 from robot.analyze import hand_positions
+from robot.closes import close_steps, position_closes, trial_closes
 from robot.fk_pinocchio import PinocchioFK
 from robot.scene import POSITIONS
 from robot.synthetic import nominal_path

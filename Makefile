@@ -36,9 +36,12 @@ $(VENV)/.built: $(VENV)/.maturin pyproject.toml $(RUST_SOURCES)
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --extras dev --quiet
 	touch $@
 
+# pytest spreads the tests over one worker per core (pytest-xdist), each on one torch thread so that the
+# workers do not oversubscribe the cores: the suite is many small CPU-bound tests, none of them timed.
+TEST_WORKERS ?= auto
 test: setup
 	cargo test --release
-	$(PY) -m pytest
+	OMP_NUM_THREADS=1 $(PY) -m pytest -n $(TEST_WORKERS)
 
 # Demonstrations in the simulator -> train (quick preset, on the shipped HSARNN's vision, frozen, as the shipped
 # HSARNNST was: only the core trains, which fits 15 minutes on a 2-core CPU without native bfloat16) -> export

@@ -224,7 +224,8 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
                                 "p99": float(np.percentile(t.latencies, 99) * 1e3)} for t in trials]}
             write_trials(out / "trajectories", TrialSet(agent.name, position, np.stack([t.commanded for t in trials]),
                                                         np.stack([t.measured for t in trials]), arm_joint_names(),
-                                                        np.array(successes), config.rate_hz * config.speed))
+                                                        np.array(successes), config.rate_hz * config.speed,
+                                                        np.stack([t.points for t in trials])))
             if position == "C":
                 write_attention_gif(trials[0], out / f"{agent.name}_C.gif")
     finally:

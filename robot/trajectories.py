@@ -5,6 +5,7 @@ One file per model and start position, `DIR/<model>/<position>.npz`, holding
     measured     float (trials, T, D)  joints the robot reached (optional)
     joint_names  str (D,)              URDF joint name of each column
     success      bool (trials,)        task outcome per trial (optional)
+    points       float (trials, T, 2k) the model's attention points, [x, y] in [0, 1] (optional)
     rate_hz      float                 model steps per second
 """
 
@@ -29,6 +30,7 @@ class TrialSet:
     joint_names: tuple[str, ...]
     success: np.ndarray | None
     rate_hz: float
+    points: np.ndarray | None = None
 
 
 def write_trials(root: str | Path, trials: TrialSet) -> Path:
@@ -39,6 +41,8 @@ def write_trials(root: str | Path, trials: TrialSet) -> Path:
         arrays["measured"] = trials.measured
     if trials.success is not None:
         arrays["success"] = trials.success
+    if trials.points is not None:
+        arrays["points"] = trials.points
     tmp = path.with_name(path.stem + ".tmp.npz")
     np.savez(tmp, **arrays)
     tmp.replace(path)  # never leave half a file behind
@@ -68,7 +72,10 @@ def read_trials(path: str | Path) -> TrialSet:
     measured = arrays.get("measured")
     if measured is not None and measured.shape != commanded.shape:
         fail(f"measured has shape {measured.shape}, commanded {commanded.shape}")
-    for key, a in (("commanded", commanded), ("measured", measured)):
+    points = arrays.get("points")
+    if points is not None and (points.ndim != 3 or points.shape[:2] != commanded.shape[:2] or points.shape[2] % 2):
+        fail(f"points must be (trials, T, 2k) beside commanded {commanded.shape}, got shape {points.shape}")
+    for key, a in (("commanded", commanded), ("measured", measured), ("points", points)):
         if a is not None and not np.isfinite(a).all():
             fail(f"{key} holds NaN or infinite values")
     success = arrays.get("success")
@@ -76,7 +83,8 @@ def read_trials(path: str | Path) -> TrialSet:
         fail(f"success has shape {success.shape}, expected ({commanded.shape[0]},)")
     return TrialSet(path.parent.name, path.stem, commanded.astype(np.float64),
                     None if measured is None else measured.astype(np.float64), names,
-                    None if success is None else success.astype(bool), float(arrays["rate_hz"]))
+                    None if success is None else success.astype(bool), float(arrays["rate_hz"]),
+                    None if points is None else points.astype(np.float64))
 
 
 def find_trials(root: str | Path) -> list[Path]:

@@ -61,6 +61,8 @@ def test_evaluate_writes_table_trajectories_and_gif(artifacts, tmp_path):
     assert all(s >= 0 for s in on_disk["positions"]["C"]["sunk_mm"])
     trials = read_trials(tmp_path / "trajectories" / "sarnn" / "C.npz")
     assert trials.commanded.shape == (2, 30, 8) and trials.rate_hz == 30.0
+    assert trials.points.shape[:2] == (2, 30) and trials.points.shape[2] % 2 == 0
+    assert ((trials.points >= 0) & (trials.points <= 1)).all()  # [x, y] over the attention map, as the gif draws them
     assert (tmp_path / "sarnn_C.gif").stat().st_size > 1000
 
 

@@ -245,6 +245,21 @@ class TrainConfig:
     # position the camera's points are then not the lessons' mix (at the second and third grasps the vision attends
     # to other things at each taught position), and the core is to carry the position through (0: none).
     mix_unsure_points: float = 0.0
+    # With mix_unsure_points, judge each coordinate of a point on its own instead of both where either is off. At the
+    # second grasp the lessons' points move up and down the image (y up to 0.09 from their neighbours' mean) while
+    # across it, which tells where the stack stands on its line, they stay within 0.035: judged together, the
+    # stack's place is hidden from the core through that grasp (README, "The ladder", thirty-fourth sitting).
+    mix_unsure_per_coordinate: bool = False
+    # With a mix, the spread (in shares of the gap between the two lessons) of a drift along the stack's line: from
+    # step mix_drift_from of the lesson on, a mixed window's input points and joints lie at lambda + N(0, mix_drift)
+    # per window while its targets stay at lambda. After the first grasp the camera's points follow the hand, not
+    # the stack, so a core that reads its position from them holds wherever its hand has drifted to (the mixed
+    # models' first place lands 10 to 20 mm off with a spread of 4 to 14 mm, the unmixed HSARNN's within 4 with
+    # 0.2); the drift teaches it to bring the hand back to where its reach saw the stack (0: none).
+    mix_drift: float = 0.0
+    # The first step of the lesson at which mix_drift applies: after the reach, whose points see the stack (the
+    # lessons' first close is at step 30 or 31).
+    mix_drift_from: int = 0
     # The fingers' (the last joint's) ST target width in training, where the arm's is the model's st_sigma (0: the
     # same for every joint). Wide arm targets let the core interpolate between its lessons when teacher forced; the
     # fingers act open or closed, and under wide targets their argmax waits at the grasp for good (README, "The
@@ -316,6 +331,12 @@ class TrainConfig:
         if self.mix_unsure_points < 0 or (self.mix_unsure_points and not self.mix):
             raise ValueError(f"TrainConfig.mix_unsure_points: {self.mix_unsure_points} is negative or there is no mix "
                              f"(mix {self.mix})")
+        if self.mix_drift < 0 or (self.mix_drift and not self.mix) or self.mix_drift_from < 0:
+            raise ValueError(f"TrainConfig.mix_drift: {self.mix_drift} is negative or there is no mix (mix {self.mix}), "
+                             f"or mix_drift_from {self.mix_drift_from} is negative")
+        if self.mix_unsure_per_coordinate and not self.mix_unsure_points:
+            raise ValueError("TrainConfig.mix_unsure_per_coordinate: there are no unsure points to judge "
+                             f"(mix_unsure_points {self.mix_unsure_points})")
         if self.mix_beyond < 0 or (self.mix_beyond and not self.mix):
             raise ValueError(f"TrainConfig.mix_beyond: {self.mix_beyond} is negative or there is no mix (mix {self.mix})")
         if self.mix_joint_spread < 0 or (self.mix_joint_spread and not self.mix):

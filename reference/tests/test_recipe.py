@@ -210,6 +210,30 @@ def test_unsure_point_steps_read_a_share_of_their_own_and_the_rest_stay_at_lambd
     assert own.min() >= -1e-4 and own.max() <= 1 + 1e-4
 
 
+def test_a_drift_moves_the_inputs_of_mixed_windows_at_its_steps_and_leaves_their_targets_at_lambda():
+    data = torch.Generator().manual_seed(7)
+    points, joints = torch.rand(2000, 4, 2, generator=data), torch.rand(2000, 4, 3, generator=data)
+    partner_points, partner_joints = torch.rand(2000, 4, 2, generator=data), torch.rand(2000, 4, 3, generator=data)
+    steps = torch.tensor([False, False, True, True]).expand(2000, -1)
+    mixed_points, mixed_joints, mixed, offset = mixed_lessons(points, joints, partner_points, partner_joints, 0.75,
+                                                              torch.Generator().manual_seed(0), beyond=1.0,
+                                                              drift=0.1, drift_steps=steps)
+    share = lambda x, y, py, at: ((x - py) * (y - py))[:, at].sum(dim=(1, 2)) / ((y - py) ** 2)[:, at].sum(dim=(1, 2))
+    weight = share(mixed_joints, joints, partner_joints, [0, 1, 2, 3])  # the targets: lambda at every step
+    assert torch.allclose(share(mixed_points, points, partner_points, [0, 1]), weight, atol=1e-4)
+    assert offset[:, :2].abs().max() == 0  # before the drift's first step, inputs at lambda
+    drifted_points = share(mixed_points, points, partner_points, [2, 3])
+    drifted_joints = share(mixed_joints + offset, joints, partner_joints, [2, 3])
+    assert torch.allclose(drifted_points, drifted_joints, atol=1e-4)  # points and joints drift together
+    delta = drifted_points - weight
+    assert delta[~mixed].abs().max() < 1e-5 and (~mixed).sum() > 300  # the lessons themselves never drift
+    assert delta[mixed].std().item() == pytest.approx(0.1, rel=0.1) and delta[mixed].mean().abs() < 0.01
+    # without the drift nothing is drawn: the same windows as a call that never heard of it
+    plain = mixed_lessons(points, joints, partner_points, partner_joints, 0.75, torch.Generator().manual_seed(0),
+                          beyond=1.0, drift_steps=steps)
+    assert torch.equal(plain[1], mixed_joints) and torch.equal(plain[2], mixed)
+
+
 def test_mixed_windows_get_their_own_feedback_share_and_the_others_keep_the_runs():
     mixed = torch.tensor([True, False, True])
     shares = mixed_window_feedback(0.5, mixed, 1.0, 4)

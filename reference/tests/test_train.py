@@ -439,6 +439,19 @@ def test_unsure_points_are_where_a_lesson_leaves_the_mean_of_its_neighbours():
         unsure_points(points[:2], neighbours[:2, :2], 0.05)
 
 
+def test_unsure_coordinates_judged_each_on_its_own_leave_a_point_across_the_line_mixed():
+    # the middle lesson's point moves 0.1 up the image at step 1 (y) while across it (x) it stays 0.02 from its
+    # neighbours' mean, as at the second grasp; at step 2 both are off
+    points = torch.zeros(3, 3, 2)
+    points[:, :, 0] = torch.tensor([0.2, 0.5, 0.8])[:, None]
+    points[1, 1] += torch.tensor([0.02, 0.1])
+    points[1, 2] += torch.tensor([0.1, 0.1])
+    neighbours = torch.tensor([[False, True, False], [True, False, True], [False, True, False]])
+    assert unsure_points(points, neighbours, 0.05).tolist() == [[False, False], [True, True], [True, True]]
+    assert unsure_points(points, neighbours, 0.05, per_coordinate=True).tolist() == [[False, False], [False, True],
+                                                                                     [True, True]]
+
+
 def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_lessons(tiny_data, tmp_path):
     mixing = TrainConfig(**{**OVERFIT.__dict__, "epochs": 8, "window": 6, "burn_in": 3, "batch_size": 2,
                             "checkpoint_every": 4, "cache_copies": 2, "freeze_vision_after": 2, "mix": 1.0})
@@ -448,6 +461,9 @@ def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_
     _assert_same_weights(_weights(full.model), _weights(resumed.model))
     unmixed = train(_config("hsarnn"), tiny_data, tmp_path / "plain", dataclasses.replace(mixing, mix=0.0), progress=False)
     assert not torch.equal(full.model.joint_head[0].weight, unmixed.model.joint_head[0].weight)
+    drifting = dataclasses.replace(mixing, mix_drift=0.1, mix_drift_from=2)
+    drifted = train(_config("hsarnn"), tiny_data, tmp_path / "drift", drifting, progress=False)
+    assert not torch.equal(full.model.joint_head[0].weight, drifted.model.joint_head[0].weight)
     with pytest.raises(ValueError, match="two lessons"):
         one = Dataset(tiny_data.images[:1], tiny_data.joints[:1], tiny_data.joint_bounds)
         train(_config("hsarnn"), one, tmp_path / "one", mixing, progress=False)
@@ -486,6 +502,10 @@ def test_a_hand_mix_on_a_linear_table_trains_as_the_joint_mix_and_checks_its_tab
         dataclasses.replace(hand, mix=0.0, mix_joint_spread=0.0)
     with pytest.raises(ValueError, match="mix_unsure_points"):
         dataclasses.replace(mixing, mix=0.0, mix_joint_spread=0.0, mix_unsure_points=0.05)
+    with pytest.raises(ValueError, match="mix_unsure_per_coordinate"):
+        dataclasses.replace(mixing, mix_unsure_per_coordinate=True)
+    with pytest.raises(ValueError, match="mix_drift"):
+        dataclasses.replace(mixing, mix=0.0, mix_joint_spread=0.0, mix_drift=0.1)
 
 
 def test_freezing_cannot_be_moved_before_the_checkpoint(tiny_data, tmp_path):

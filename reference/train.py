@@ -315,6 +315,13 @@ def unsure_points(points: torch.Tensor, neighbours: torch.Tensor, within: float,
     return far.repeat_interleave(2, dim=-1)
 
 
+def drift_steps(span: torch.Tensor, warm: int, cfg: TrainConfig) -> torch.Tensor:
+    """(B, T) bool: the steps of windows of frames `span` (B, T) at which TrainConfig.mix_drift moves the inputs:
+    from the lesson's step mix_drift_from on, and after the window's `warm` burn-in steps, which show the core the
+    undrifted lesson to hold on to."""
+    return (span >= cfg.mix_drift_from) & (torch.arange(span.shape[1]) >= warm)[None]
+
+
 def hand_mix_grids(table: np.ndarray | None, neighbours: torch.Tensor | None, dataset: Dataset,
                    cfg: TrainConfig) -> torch.Tensor | None:
     """The (N, N, G, T, D) normalised mixes of TrainConfig.mix_space "hand" from their raw-unit table, checked
@@ -738,7 +745,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                                                                   joints_all[partners[:, None], span], cfg.mix, gen,
                                                                   cfg.mix_joint_spread, cfg.mix_beyond, grid,
                                                                   None if unsure is None else unsure[span],
-                                                                  cfg.mix_drift, span >= cfg.mix_drift_from)
+                                                                  cfg.mix_drift, drift_steps(span, warm, cfg))
                     if cfg.mix_feedback is not None:
                         window_feedback = mixed_window_feedback(feedback, mixed, cfg.mix_feedback * feedback_ramp(epoch, cfg),
                                                                  d).to(device)

@@ -14,7 +14,7 @@ from reference.config import MODEL_NAMES, TrainConfig, named_config, preset
 from reference.data import Dataset
 from reference.rollout import rollout
 from reference.train import (CheckpointError, clipped_step, feedback_ramp, feedback_share, learning_rate, load_checkpoint,
-                             mix_partners, nearest_lessons, point_loss_ramp, train, unsure_points)
+                             drift_steps, mix_partners, nearest_lessons, point_loss_ramp, train, unsure_points)
 
 # No augmentation and a constant point-loss weight, so the loss is one fixed function to minimise.
 OVERFIT = TrainConfig(epochs=200, lr=1e-2, batch_size=2, point_loss_ramp_epochs=1, image_noise_std=0.0, joint_noise_std=0.0,
@@ -450,6 +450,13 @@ def test_unsure_coordinates_judged_each_on_its_own_leave_a_point_across_the_line
     assert unsure_points(points, neighbours, 0.05).tolist() == [[False, False], [True, True], [True, True]]
     assert unsure_points(points, neighbours, 0.05, per_coordinate=True).tolist() == [[False, False], [False, True],
                                                                                      [True, True]]
+
+
+def test_the_drift_starts_at_its_step_of_the_lesson_and_after_the_burn_in():
+    cfg = TrainConfig(**{**OVERFIT.__dict__, "window": 4, "burn_in": 2, "freeze_vision_after": 2, "mix": 1.0,
+                         "mix_drift": 0.1, "mix_drift_from": 5})
+    span = torch.tensor([[0, 1, 2, 3, 4, 5], [4, 5, 6, 7, 8, 9]])
+    assert drift_steps(span, 2, cfg).int().tolist() == [[0, 0, 0, 0, 0, 1], [0, 0, 1, 1, 1, 1]]
 
 
 def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_lessons(tiny_data, tmp_path):

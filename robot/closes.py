@@ -1,8 +1,9 @@
 """Where the hand closes: at each grasp of a trial (the measured fingers closing from open) the hand's Y against
-the stack's and its height, and how far it goes on down before it rises. Between the taught positions a model
-may take its first cup where the stack stands and seek the next at its nearest lesson's place; at a grasp, a
-hand that sinks a millimetre or two after closing lifts the nested cup below with the one it takes. A success
-rate shows neither.
+the stack's and its height, and how far it goes on down before it rises; and where it lets go, against the place
+of the pyramid's cup of that rank. Between the taught positions a model may take its first cup where the stack
+stands and seek the next at its nearest lesson's place; at a grasp, a hand that sinks a millimetre or two after
+closing lifts the nested cup below with the one it takes; a first cup set down off its place takes the return
+for the second with it. A success rate shows none of these.
 
 `hsarnn analyze` writes the table as closes.md and closes.json beside the spread."""
 
@@ -10,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .releases import CLOSED, FINGER, OPENED
-from .scene import POSITIONS
+from .releases import CLOSED, FINGER, OPENED, release_steps
+from .scene import POSITIONS, Layout
 from .trajectories import TrialSet
 
 # seconds after a close over which the hand's lowest point is looked for: the lessons' hands rise within it
@@ -43,29 +44,60 @@ def trial_closes(hand: np.ndarray, fingers: np.ndarray, stack_y: float, window: 
     return rows
 
 
+def trial_releases(hand: np.ndarray, fingers: np.ndarray, places_y: list[float]) -> list[dict]:
+    """One trial's releases (robot.releases.release_steps), the k-th against the k-th of `places_y`: step and the
+    hand's Y minus the place's, mm; releases past the last place are left out."""
+    return [{"step": s, "dy_mm": round(float(hand[s, 1] - places_y[k]) * 1000, 1)}
+            for k, s in enumerate(release_steps(fingers)) if k < len(places_y)]
+
+
 def position_closes(trials: TrialSet, hands: np.ndarray) -> list[dict]:
     """Every trial of one model at one position, `hands` (trials, T, 3) being the FK of its measured joints; the
-    stack's Y is the position's (its jitter is not recorded)."""
+    stack's Y is the position's and the places' are its pyramid's (robot.scene.Layout; the jitter is not recorded)."""
     if trials.position not in POSITIONS:
         raise ValueError(f"trials of {trials.model}: position {trials.position!r} is none of {sorted(POSITIONS)}")
     window = max(1, int(round(SINK_WINDOW_S * trials.rate_hz)))
     success = trials.success if trials.success is not None else [None] * len(hands)
+    places_y = [float(place[1]) for place in Layout().pyramid(trials.position)]
     return [{"success": None if ok is None else bool(ok),
-             "closes": trial_closes(hand, joints[:, FINGER], POSITIONS[trials.position], window)}
+             "closes": trial_closes(hand, joints[:, FINGER], POSITIONS[trials.position], window),
+             "releases": trial_releases(hand, joints[:, FINGER], places_y)}
             for hand, joints, ok in zip(hands, trials.measured, success)]
+
+
+def _mean_sd(values: list[float]) -> str:
+    return f"{np.mean(values):+.0f} ± {np.std(values):.0f}" if values else ""
+
+
+def summary(trials: list[dict], grasps: int = 3, places: int = 2) -> list[str]:
+    """Cells for one position: stacked %, then the mean ± SD over its trials of dY at each close and release."""
+    stacked = [t["success"] for t in trials if t["success"] is not None]
+    cells = [f"{100 * np.mean(stacked):.0f}" if stacked else ""]
+    for kind, count in (("closes", grasps), ("releases", places)):
+        cells += [_mean_sd([t[kind][k]["dy_mm"] for t in trials if len(t[kind]) > k]) for k in range(count)]
+    return cells
 
 
 def markdown(report: dict[str, dict[str, list[dict]]]) -> str:
     """One row per trial: stacked, then each close as dY / Z / sink in mm."""
     lines = ["Closes (the measured fingers falling below 36 mm from 38 mm or wider): the hand's Y minus the stack's "
              "position (its 3 mm jitter not known here), its height, and how far it went on down within "
-             f"{SINK_WINDOW_S:g} s, mm (dY / Z / sink).", ""]
+             f"{SINK_WINDOW_S:g} s, mm (dY / Z / sink). Releases (the fingers opening to 38 mm from a grasp): the "
+             "hand's Y minus that of the pyramid's place of the same rank (the two bottom cups', then the top's), mm.",
+             ""]
     for model, positions in report.items():
+        lines += [f"**{model}**: mean ± SD over the trials, mm", "",
+                  "| position | stacked % | close 1 dY | close 2 dY | close 3 dY | release 1 dY | release 2 dY |",
+                  "|---|---|---|---|---|---|---|"]
+        lines += [f"| {position} | " + " | ".join(summary(trials)) + " |" for position, trials in positions.items()]
+        lines.append("")
         for position, trials in positions.items():
-            lines += [f"**{model} at {position}**", "", "| trial | stacked | closes: dY / Z / sink (mm) |", "|---|---|---|"]
+            lines += [f"**{model} at {position}**", "",
+                      "| trial | stacked | closes: dY / Z / sink (mm) | releases: dY (mm) |", "|---|---|---|---|"]
             for k, t in enumerate(trials):
                 cells = "; ".join(f"{c['dy_mm']:+.0f} / {c['z_mm']:.0f} / {c['sink_mm']:.1f}" for c in t["closes"])
+                lets_go = "; ".join(f"{r['dy_mm']:+.0f}" for r in t["releases"])
                 stacked = "" if t["success"] is None else ("yes" if t["success"] else "no")
-                lines.append(f"| {k} | {stacked} | {cells} |")
+                lines.append(f"| {k} | {stacked} | {cells} | {lets_go} |")
             lines.append("")
     return "\n".join(lines)

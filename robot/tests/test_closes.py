@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from robot.analyze import hand_positions
-from robot.closes import close_steps, position_closes, trial_closes
+from robot.closes import close_steps, markdown, position_closes, summary, trial_closes
 from robot.fk_pinocchio import PinocchioFK
-from robot.scene import POSITIONS
+from robot.scene import POSITIONS, Layout
 from robot.synthetic import nominal_path
 from robot.trajectories import TrialSet
 from robot.urdf import ARM_URDF, HAND_FRAME, read_joints
@@ -43,6 +43,22 @@ def test_closes_follow_the_hand_by_independent_kinematics():
         assert c["dy_mm"] == pytest.approx((hand[s, 1] - POSITIONS["D"]) * 1000, abs=0.06)
         assert c["z_mm"] == pytest.approx(hand[s, 2] * 1000, abs=0.06)
         assert c["sink_mm"] == pytest.approx((hand[s:s + 31, 2].min() - hand[s, 2]) * 1000, abs=0.11)  # 1 s at 30 Hz
+    # the fingers open at 30 from the first grasp: the first release, against the first bottom cup's place at D
+    (release,) = got["releases"]
+    assert release["step"] == 30
+    left = Layout().pyramid("D")[0]
+    assert left[1] == pytest.approx(POSITIONS["D"] - 0.0415)
+    assert release["dy_mm"] == pytest.approx((hand[30, 1] - left[1]) * 1000, abs=0.06)
+
+
+def test_the_summary_gives_each_close_and_release_over_the_trials():
+    close = lambda dy: {"dy_mm": dy, "z_mm": 100.0, "sink_mm": 0.0}
+    trials = [{"success": True, "closes": [close(2.0), close(10.0)], "releases": [{"dy_mm": -4.0}]},
+              {"success": False, "closes": [close(4.0)], "releases": [{"dy_mm": 6.0}, {"dy_mm": 1.0}]}]
+    assert summary(trials) == ["50", "+3 ± 1", "+10 ± 0", "", "+1 ± 5", "+1 ± 0"]
+    text = markdown({"m": {"B": trials}})
+    assert "| B | 50 | +3 ± 1 | +10 ± 0 |  | +1 ± 5 | +1 ± 0 |" in text
+    assert "| 1 | no | +4 / 100 / 0.0 | +6; +1 |" in text
 
 
 def test_a_position_off_the_line_is_refused():

@@ -245,11 +245,6 @@ class TrainConfig:
     # position the camera's points are then not the lessons' mix (at the second and third grasps the vision attends
     # to other things at each taught position), and the core is to carry the position through (0: none).
     mix_unsure_points: float = 0.0
-    # With mix_unsure_points, judge each coordinate of a point on its own instead of both where either is off. At the
-    # second grasp the lessons' points move up and down the image (y up to 0.09 from their neighbours' mean) while
-    # across it, which tells where the stack stands on its line, they stay within 0.035: judged together, the
-    # stack's place is hidden from the core through that grasp (README, "The ladder", thirty-fourth sitting).
-    mix_unsure_per_coordinate: bool = False
     # With a mix, the spread (in shares of the gap between the two lessons) of a drift along the stack's line: from
     # step mix_drift_from of the lesson on, and after the window's burn-in (which shows the core the lesson undrifted),
     # a mixed window's input points and joints lie at lambda + N(0, mix_drift) per window while its targets stay at
@@ -335,9 +330,6 @@ class TrainConfig:
         if self.mix_drift < 0 or (self.mix_drift and not self.mix) or self.mix_drift_from < 0:
             raise ValueError(f"TrainConfig.mix_drift: {self.mix_drift} is negative or there is no mix (mix {self.mix}), "
                              f"or mix_drift_from {self.mix_drift_from} is negative")
-        if self.mix_unsure_per_coordinate and not self.mix_unsure_points:
-            raise ValueError("TrainConfig.mix_unsure_per_coordinate: there are no unsure points to judge "
-                             f"(mix_unsure_points {self.mix_unsure_points})")
         if self.mix_beyond < 0 or (self.mix_beyond and not self.mix):
             raise ValueError(f"TrainConfig.mix_beyond: {self.mix_beyond} is negative or there is no mix (mix {self.mix})")
         if self.mix_joint_spread < 0 or (self.mix_joint_spread and not self.mix):

@@ -297,20 +297,16 @@ def nearest_lessons(joints: torch.Tensor, within: float = 1.5) -> torch.Tensor:
     return distance <= within * distance.min(dim=1, keepdim=True).values
 
 
-def unsure_points(points: torch.Tensor, neighbours: torch.Tensor, within: float,
-                  per_coordinate: bool = False) -> torch.Tensor:
+def unsure_points(points: torch.Tensor, neighbours: torch.Tensor, within: float) -> torch.Tensor:
     """(T, 2k) bool: the steps and point coordinates at which some lesson's attention point (of `points` (N, T, 2k))
     lies more than `within` from the mean of its neighbours' (TrainConfig.mix_unsure_points): there the points do not
     move linearly with the stack, and a mix of the lessons' is not what the camera sees between them. Both
-    coordinates of a point count as unsure where either is, unless `per_coordinate`
-    (TrainConfig.mix_unsure_per_coordinate): then each coordinate on its own."""
+    coordinates of a point count as unsure where either is."""
     between = [i for i in range(len(points)) if neighbours[i].sum() >= 2]
     if not between:
         raise ValueError("TrainConfig.mix_unsure_points: no lesson has two neighbours to be compared with "
                          "(reference.train.nearest_lessons); it needs a lesson between two others")
     off = torch.stack([(points[i] - points[neighbours[i]].mean(dim=0)).abs() for i in between]).amax(dim=0)
-    if per_coordinate:
-        return off > within
     far = (off.unflatten(-1, (-1, 2)) > within).any(dim=-1)
     return far.repeat_interleave(2, dim=-1)
 
@@ -719,8 +715,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
         if frozen and cache is None:
             cache = point_cache(model, images_all, joints_all, cfg, device)
             ignored = ignore_points(model, optimizer, cache, cfg.ignored_points, average).to(device)
-            unsure = unsure_points(cache.mean(dim=0), neighbours, cfg.mix_unsure_points,
-                                   cfg.mix_unsure_per_coordinate) if cfg.mix_unsure_points else None
+            unsure = unsure_points(cache.mean(dim=0), neighbours, cfg.mix_unsure_points) \
+                if cfg.mix_unsure_points else None
         frames, grad_norm = 0, 0.0
         for batch in batches:
             warm = min(min(start for _, start in batch), cfg.burn_in)

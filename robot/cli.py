@@ -57,7 +57,7 @@ def _train(args: argparse.Namespace) -> None:
                  init_from=args.init_from, ema=args.ema, grad_clip=args.grad_clip, point_shift=args.point_shift, mix=args.mix,
                  mix_feedback=args.mix_feedback, mix_joint_spread=args.mix_joint_spread,
                  start_windows=args.start_windows, mix_beyond=args.mix_beyond, mix_space=args.mix_space,
-                 mix_unsure_points=args.mix_unsure_points, mix_unsure_per_coordinate=args.mix_unsure_per_coordinate,
+                 mix_unsure_points=args.mix_unsure_points,
                  mix_drift=args.mix_drift, mix_drift_from=args.mix_drift_from,
                  point_glitch=args.point_glitch, point_drop=args.point_drop, point_loss_weight=args.point_loss_weight,
                  joint_shift=args.joint_shift,
@@ -560,9 +560,6 @@ def build_parser() -> argparse.ArgumentParser:
                    "this ([0, 1] image scale) from its neighbours' mean, the mixed windows read the points at a share "
                    "U(0, 1) of their own, the joints at lambda: the core carries the position through the steps at "
                    "which the points do not move with the stack (0: none, the default; needs a lesson between two)")
-    p.add_argument("--mix-unsure-per-coordinate", action="store_true", help="with --mix-unsure-points, judge each "
-                   "coordinate of a point on its own (by default both count as unsure where either is): at the second "
-                   "grasp the points move up and down the image while across it they still follow the stack")
     p.add_argument("--mix-drift", type=float, help="with --mix, from step --mix-drift-from on, a mixed window's input "
                    "points and joints at lambda + N(0, D) per window, its targets at lambda: a hand drifted along the "
                    "stack's line, to be brought back to where the reach saw the stack (0: none, the default)")

@@ -439,19 +439,6 @@ def test_unsure_points_are_where_a_lesson_leaves_the_mean_of_its_neighbours():
         unsure_points(points[:2], neighbours[:2, :2], 0.05)
 
 
-def test_unsure_coordinates_judged_each_on_its_own_leave_a_point_across_the_line_mixed():
-    # the middle lesson's point moves 0.1 up the image at step 1 (y) while across it (x) it stays 0.02 from its
-    # neighbours' mean, as at the second grasp; at step 2 both are off
-    points = torch.zeros(3, 3, 2)
-    points[:, :, 0] = torch.tensor([0.2, 0.5, 0.8])[:, None]
-    points[1, 1] += torch.tensor([0.02, 0.1])
-    points[1, 2] += torch.tensor([0.1, 0.1])
-    neighbours = torch.tensor([[False, True, False], [True, False, True], [False, True, False]])
-    assert unsure_points(points, neighbours, 0.05).tolist() == [[False, False], [True, True], [True, True]]
-    assert unsure_points(points, neighbours, 0.05, per_coordinate=True).tolist() == [[False, False], [False, True],
-                                                                                     [True, True]]
-
-
 def test_the_drift_starts_at_its_step_of_the_lesson_and_after_the_burn_in():
     cfg = TrainConfig(**{**OVERFIT.__dict__, "window": 4, "burn_in": 2, "freeze_vision_after": 2, "mix": 1.0,
                          "mix_drift": 0.1, "mix_drift_from": 5})
@@ -509,8 +496,6 @@ def test_a_hand_mix_on_a_linear_table_trains_as_the_joint_mix_and_checks_its_tab
         dataclasses.replace(hand, mix=0.0, mix_joint_spread=0.0)
     with pytest.raises(ValueError, match="mix_unsure_points"):
         dataclasses.replace(mixing, mix=0.0, mix_joint_spread=0.0, mix_unsure_points=0.05)
-    with pytest.raises(ValueError, match="mix_unsure_per_coordinate"):
-        dataclasses.replace(mixing, mix_unsure_per_coordinate=True)
     with pytest.raises(ValueError, match="mix_drift"):
         dataclasses.replace(mixing, mix=0.0, mix_joint_spread=0.0, mix_drift=0.1)
 

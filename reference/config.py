@@ -248,10 +248,10 @@ class TrainConfig:
     # With a mix, the spread (in shares of the gap between the two lessons) of a drift along the stack's line: from
     # step mix_drift_from of the lesson on, and after the window's burn-in (which shows the core the lesson undrifted),
     # a mixed window's input points and joints lie at lambda + N(0, mix_drift) per window while its targets stay at
-    # lambda. After the first grasp the camera's points follow the hand, not
-    # the stack, so a core that reads its position from them holds wherever its hand has drifted to (the mixed
-    # models' first place lands 10 to 20 mm off with a spread of 4 to 14 mm, the unmixed HSARNN's within 4 with
-    # 0.2); the drift teaches it to bring the hand back to where its reach saw the stack (0: none).
+    # lambda. After the first grasp the camera's points follow the hand, not the stack, so a core that reads its
+    # position from them holds wherever its hand has drifted to (the mixed models set their first cup down up to 37 mm
+    # off its place, SD 4 to 18 mm; the unmixed HSARNN within 5, SD 2); the drift teaches it to bring the hand back
+    # to where its reach saw the stack (0: none; README, "The ladder", thirty-fourth sitting).
     mix_drift: float = 0.0
     # The first step of the lesson at which mix_drift applies: after the reach, whose points see the stack (the
     # lessons' first close is at step 30 or 31).

@@ -44,7 +44,7 @@ def trial_closes(hand: np.ndarray, fingers: np.ndarray, stack_y: float, window: 
     return rows
 
 
-def trial_releases(hand: np.ndarray, fingers: np.ndarray, places_y: list[float]) -> list[dict]:
+def trial_places(hand: np.ndarray, fingers: np.ndarray, places_y: list[float]) -> list[dict]:
     """One trial's releases (robot.releases.release_steps), the k-th against the k-th of `places_y`: step and the
     hand's Y minus the place's, mm; releases past the last place are left out."""
     return [{"step": s, "dy_mm": round(float(hand[s, 1] - places_y[k]) * 1000, 1)}
@@ -61,7 +61,7 @@ def position_closes(trials: TrialSet, hands: np.ndarray) -> list[dict]:
     places_y = [float(place[1]) for place in Layout().pyramid(trials.position)]
     return [{"success": None if ok is None else bool(ok),
              "closes": trial_closes(hand, joints[:, FINGER], POSITIONS[trials.position], window),
-             "releases": trial_releases(hand, joints[:, FINGER], places_y)}
+             "releases": trial_places(hand, joints[:, FINGER], places_y)}
             for hand, joints, ok in zip(hands, trials.measured, success)]
 
 
@@ -69,11 +69,15 @@ def _mean_sd(values: list[float]) -> str:
     return f"{np.mean(values):+.0f} ± {np.std(values):.0f}" if values else ""
 
 
-def summary(trials: list[dict], grasps: int = 3, places: int = 2) -> list[str]:
+# the summary's columns: the task's three grasps, and the releases onto the table (the top cup's goes on the two)
+SUMMARY = (("closes", "close", 3), ("releases", "release", 2))
+
+
+def summary(trials: list[dict]) -> list[str]:
     """Cells for one position: stacked %, then the mean ± SD over its trials of dY at each close and release."""
     stacked = [t["success"] for t in trials if t["success"] is not None]
     cells = [f"{100 * np.mean(stacked):.0f}" if stacked else ""]
-    for kind, count in (("closes", grasps), ("releases", places)):
+    for kind, _, count in SUMMARY:
         cells += [_mean_sd([t[kind][k]["dy_mm"] for t in trials if len(t[kind]) > k]) for k in range(count)]
     return cells
 
@@ -86,9 +90,9 @@ def markdown(report: dict[str, dict[str, list[dict]]]) -> str:
              "hand's Y minus that of the pyramid's place of the same rank (the two bottom cups', then the top's), mm.",
              ""]
     for model, positions in report.items():
+        columns = [f"{name} {k + 1} dY" for _, name, count in SUMMARY for k in range(count)]
         lines += [f"**{model}**: mean ± SD over the trials, mm", "",
-                  "| position | stacked % | close 1 dY | close 2 dY | close 3 dY | release 1 dY | release 2 dY |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| position | stacked % | " + " | ".join(columns) + " |", "|---|---" + "|---" * len(columns) + "|"]
         lines += [f"| {position} | " + " | ".join(summary(trials)) + " |" for position, trials in positions.items()]
         lines.append("")
         for position, trials in positions.items():

@@ -143,6 +143,12 @@ class TrainConfig:
     # `burn_in` steps before it, so its state is not a cold start mid-motion.
     window: int = 0
     burn_in: int = 0
+    # Every sequence's windows start at the same steps in an epoch, and a batch holds the windows of one start, so
+    # that its burn-in is min(start, burn_in) for each: with burn_in >= the sequence's length every window is warmed
+    # from the lesson's first step. Otherwise a window mid-lesson sees only burn_in steps of its past (a core trained
+    # so cannot learn to hold what its reach saw through a carry of 70 steps; README, "The ladder", thirty-fifth
+    # sitting).
+    aligned_windows: bool = False
     # Windows per sequence and epoch that start at step 0, where the closed loop starts from a zero state with the
     # lessons' joints all at rest, so that only the points can tell it where the stack is (1: the one every epoch
     # has). The extra ones are batched apart, so the others keep their burn-in.
@@ -246,7 +252,8 @@ class TrainConfig:
     # to other things at each taught position), and the core is to carry the position through (0: none).
     mix_unsure_points: float = 0.0
     # With a mix, the spread (in shares of the gap between the two lessons) of a drift along the stack's line: from
-    # step mix_drift_from of the lesson on, and after the window's burn-in (which shows the core the lesson undrifted),
+    # step mix_drift_from of the lesson on, and after the window's burn-in (which shows the core the lesson undrifted)
+    # unless that burn-in starts at the lesson's first step (it then shows the undrifted reach),
     # a mixed window's input points and joints lie at lambda + N(0, mix_drift) per window while its targets stay at
     # lambda. After the first grasp the camera's points follow the hand, not the stack, so a core that reads its
     # position from them holds wherever its hand has drifted to (the mixed models set their first cup down up to 37 mm
@@ -373,6 +380,8 @@ class TrainConfig:
         if self.window < 0 or self.window == 1 or self.burn_in < 0:
             raise ValueError(f"TrainConfig: window must be 0 (whole sequences) or at least 2, burn_in non-negative; "
                              f"got window {self.window}, burn_in {self.burn_in}")
+        if self.aligned_windows and not self.window:
+            raise ValueError("TrainConfig.aligned_windows: needs a window (whole sequences start at step 0 anyway)")
         if self.lr_decay_start < 0 or self.lr_decay_epochs < 1 or not 0.0 < self.lr_final_factor <= 1.0:
             raise ValueError("TrainConfig: lr_decay_start must be non-negative, lr_decay_epochs positive and "
                              f"lr_final_factor in (0, 1]; got {self.lr_decay_start}, {self.lr_decay_epochs}, "

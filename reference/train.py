@@ -94,9 +94,15 @@ def epoch_batches(shard: torch.Tensor, steps: int, length: int, cfg: TrainConfig
     """An epoch's batches of (sequence, window start): each sequence's `window_starts`, shuffled when windowed, then
     (TrainConfig.start_windows) its extra windows at step 0 in batches of their own, so that a batch holding one does
     not cut the others' burn-in (a batch's burn-in is its earliest start's), all batches shuffled."""
-    pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
-    pieces = [pieces[k] for k in torch.randperm(len(pieces), generator=gen)] if cfg.window else pieces
-    batches = [pieces[i:i + cfg.batch_size] for i in range(0, len(pieces), cfg.batch_size)]
+    if cfg.aligned_windows:  # TrainConfig.aligned_windows: one set of starts, a batch per start
+        starts = window_starts(steps, length, gen)
+        batches = [[(int(i), start) for i in shard[k:k + cfg.batch_size]]
+                   for start in starts for k in range(0, len(shard), cfg.batch_size)]
+        batches = [batches[k] for k in torch.randperm(len(batches), generator=gen)]
+    else:
+        pieces = [(int(i), start) for i in shard for start in window_starts(steps, length, gen)]
+        pieces = [pieces[k] for k in torch.randperm(len(pieces), generator=gen)] if cfg.window else pieces
+        batches = [pieces[i:i + cfg.batch_size] for i in range(0, len(pieces), cfg.batch_size)]
     if cfg.start_windows > 1:
         starts = [(int(i), 0) for i in shard for _ in range(cfg.start_windows - 1)]
         starts = [starts[k] for k in torch.randperm(len(starts), generator=gen)]
@@ -314,8 +320,10 @@ def unsure_points(points: torch.Tensor, neighbours: torch.Tensor, within: float)
 def drift_steps(span: torch.Tensor, warm: int, cfg: TrainConfig) -> torch.Tensor:
     """(B, T) bool: the steps of windows of frames `span` (B, T) at which TrainConfig.mix_drift moves the inputs:
     from the lesson's step mix_drift_from on, and after the window's `warm` burn-in steps, which show the core the
-    undrifted lesson to hold on to."""
-    return (span >= cfg.mix_drift_from) & (torch.arange(span.shape[1]) >= warm)[None]
+    undrifted lesson to hold on to; a burn-in from the lesson's first step shows it the undrifted reach, and drifts
+    from mix_drift_from on as the closed loop does."""
+    from_start = span[:, :1] == 0
+    return (span >= cfg.mix_drift_from) & ((torch.arange(span.shape[1]) >= warm)[None] | from_start)
 
 
 def hand_mix_grids(table: np.ndarray | None, neighbours: torch.Tensor | None, dataset: Dataset,

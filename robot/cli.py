@@ -50,7 +50,8 @@ def _train(args: argparse.Namespace) -> None:
     if args.st_sigma is not None:
         config = dataclasses.replace(config, st_sigma=args.st_sigma)
     cfg = preset(args.preset, epochs=args.epochs, seed=args.seed, image_loss_share=args.image_loss_share,
-                 joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in, batch_size=args.batch_size,
+                 joint_noise_std=args.joint_noise, window=args.window, burn_in=args.burn_in,
+                 aligned_windows=args.aligned_windows, batch_size=args.batch_size,
                  lr=args.lr, feedback=args.feedback, feedback_ramp_epochs=args.feedback_ramp, feedback_start=args.feedback_start,
                  feedback_joints=None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints"),
                  freeze_vision_after=args.freeze_vision_after, cache_copies=args.cache_copies, vision_from=args.vision_from,
@@ -516,6 +517,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "a fresh random subset per batch (default: the preset's; 1 = every step, as EIPL)")
     p.add_argument("--window", type=int, help="train on windows of this many steps (0: whole sequences, as EIPL)")
     p.add_argument("--burn-in", type=int, help="steps run without gradients before a window to warm its state")
+    p.add_argument("--aligned-windows", action="store_true", default=None,
+                   help="every sequence's windows start at the same steps and a batch holds one start, so each window "
+                        "gets min(start, --burn-in) steps of burn-in (with --burn-in 400: from the lesson's first step)")
     p.add_argument("--batch-size", type=int, help="sequences (or windows) per optimiser step")
     p.add_argument("--freeze-vision-after", type=int, help="from this epoch on, train only the core and heads on "
                    "cached attention points of augmented copies (0: never); may be set on --resume at or after the "

@@ -259,6 +259,20 @@ def test_extra_start_windows_come_in_batches_of_their_own(start_windows):
     assert len(only_starts) >= (3 * (start_windows - 1)) // cfg.batch_size
 
 
+@pytest.mark.parametrize("batch_size", [2, 4])
+def test_aligned_windows_share_their_starts_and_batch_one_start_each(batch_size):
+    from reference.train import epoch_batches, window_starts
+    cfg = TrainConfig(window=50, burn_in=400, batch_size=batch_size, start_windows=3, aligned_windows=True)
+    batches = epoch_batches(torch.arange(3), 400, 50, cfg, torch.Generator().manual_seed(0))
+    starts = window_starts(400, 50, torch.Generator().manual_seed(0))
+    assert all(len({start for _, start in batch}) == 1 and len(batch) <= batch_size for batch in batches)
+    pieces = [piece for batch in batches for piece in batch]
+    for sequence in range(3):  # the tiles' starts, the same for every lesson, and the extra step-0 windows
+        assert sorted(start for i, start in pieces if i == sequence) == sorted(starts + [0, 0])
+    with pytest.raises(ValueError, match="aligned_windows"):
+        TrainConfig(aligned_windows=True)
+
+
 def test_start_windows_need_windows():
     with pytest.raises(ValueError, match="start_windows"):
         TrainConfig(start_windows=2)
@@ -444,6 +458,9 @@ def test_the_drift_starts_at_its_step_of_the_lesson_and_after_the_burn_in():
                          "mix_drift": 0.1, "mix_drift_from": 5})
     span = torch.tensor([[0, 1, 2, 3, 4, 5], [4, 5, 6, 7, 8, 9]])
     assert drift_steps(span, 2, cfg).int().tolist() == [[0, 0, 0, 0, 0, 1], [0, 0, 1, 1, 1, 1]]
+    # a burn-in from the lesson's first step has seen the undrifted reach: it drifts from mix_drift_from on
+    span = torch.tensor([[0, 1, 2, 3, 4, 5, 6, 7], [2, 3, 4, 5, 6, 7, 8, 9]])
+    assert drift_steps(span, 7, cfg).int().tolist() == [[0, 0, 0, 0, 0, 1, 1, 1], [0, 0, 0, 0, 0, 0, 0, 1]]
 
 
 def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_lessons(tiny_data, tmp_path):
@@ -458,6 +475,9 @@ def test_a_lesson_mix_trains_on_the_frozen_points_resumes_exactly_and_needs_two_
     drifting = dataclasses.replace(mixing, mix_drift=0.1, mix_drift_from=2)
     drifted = train(_config("hsarnn"), tiny_data, tmp_path / "drift", drifting, progress=False)
     assert not torch.equal(full.model.joint_head[0].weight, drifted.model.joint_head[0].weight)
+    aligned = train(_config("hsarnn"), tiny_data, tmp_path / "aligned",
+                    dataclasses.replace(drifting, aligned_windows=True, burn_in=tiny_data.shape[1]), progress=False)
+    assert all(torch.isfinite(p).all() for p in aligned.model.parameters())
     with pytest.raises(ValueError, match="two lessons"):
         one = Dataset(tiny_data.images[:1], tiny_data.joints[:1], tiny_data.joint_bounds)
         train(_config("hsarnn"), one, tmp_path / "one", mixing, progress=False)

@@ -91,7 +91,8 @@ def window_starts(steps: int, length: int, gen: torch.Generator) -> list[int]:
 
 def epoch_batches(shard: torch.Tensor, steps: int, length: int, cfg: TrainConfig,
                   gen: torch.Generator) -> list[list[tuple[int, int]]]:
-    """An epoch's batches of (sequence, window start): each sequence's `window_starts`, shuffled when windowed, then
+    """An epoch's batches of (sequence, window start): each sequence's `window_starts`, shuffled when windowed (with
+    TrainConfig.aligned_windows one set of starts for every sequence, a batch per start), then
     (TrainConfig.start_windows) its extra windows at step 0 in batches of their own, so that a batch holding one does
     not cut the others' burn-in (a batch's burn-in is its earliest start's), all batches shuffled."""
     if cfg.aligned_windows:  # TrainConfig.aligned_windows: one set of starts, a batch per start

@@ -445,7 +445,7 @@ def _eval(args: argparse.Namespace) -> None:
               f"record {args.model.with_suffix('.json')} deploys it (--feedback 0 for measured joints only)",
               file=sys.stderr)
     config = EvalConfig(speed=args.speed, positions=positions, trials=args.trials, steps=args.steps, seed=args.seed,
-                        feedback=feedback, feedback_joints=joints)
+                        feedback=feedback, feedback_joints=joints, smooth=args.smooth)
     result = evaluate(args.model, args.backend, args.out, config)
     print((args.out / "table.md").read_text(), end="")
     print(f"step latency ({args.backend}): p50 {result['latency_ms']['p50']:.3f} ms, p99 {result['latency_ms']['p99']:.3f} ms; "
@@ -765,6 +765,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "rest measured (0: measured only; EIPL's test.py --input_param is 1 minus it); default: the "
                    "\"deploy\" blend of the record MODEL.json beside the artifact (`hsarnn ship`), else 0")
     p.add_argument("--feedback-joints", metavar="I,J,...", help="blend only these joint indices (default: all)")
+    p.add_argument("--smooth", type=float, default=0.0, help="share of the previous command sent in the command "
+                   "sent now, an exponential moving average of the model's commands (0, the default: as they come)")
     p.add_argument("--out", required=True, type=Path, help="directory: <model>.json, table.md, trajectories/, <model>_C.gif")
     p.set_defaults(func=_eval)
 

@@ -41,10 +41,13 @@ class EvalConfig:
     # share of the policy's previous command in its joint input, at these joints (None: every joint); see Feedback
     feedback: float = 0.0
     feedback_joints: tuple[int, ...] | None = None
+    smooth: float = 0.0  # share of the previous command sent in the one sent now; see Smoothed
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.feedback <= 1.0:
             raise ValueError(f"EvalConfig.feedback: {self.feedback} is not in [0, 1]")
+        if not 0.0 <= self.smooth < 1.0:
+            raise ValueError(f"EvalConfig.smooth: {self.smooth} is not in [0, 1)")
 
 
 class TorchPolicy:
@@ -121,9 +124,33 @@ class Feedback:
         return command, attention
 
 
+class Smoothed:
+    """A policy whose commands are low-passed before they reach the servos: sent_t = share * sent_(t-1) +
+    (1 - share) * command_t, the command itself at a trial's first step (an exponential moving average, about
+    share / (1 - share) steps of lag). The arm's lag at 3x does this to a command's one-step zig-zag, which at 1x the
+    servos follow (a hand that sinks as its fingers close); this applies it at every speed. The wrapped policy's
+    own state and joint input (Feedback's previous command) stay its raw commands; the trajectories keep the sent."""
+
+    def __init__(self, agent, share: float):
+        self.agent, self.share, self.name = agent, share, agent.name
+        self.sent: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.agent.reset()
+        self.sent = None
+
+    def act(self, image: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        command, attention = self.agent.act(image, joints)
+        command = np.asarray(command, dtype=np.float64)
+        self.sent = command if self.sent is None else self.share * self.sent + (1.0 - self.share) * command
+        return self.sent.copy(), attention
+
+
 def deployed(agent, config: EvalConfig):
-    """`agent` fed its joint input as `config` deploys it: blended with its own previous command (Feedback)."""
-    return Feedback(agent, config.feedback, config.feedback_joints) if config.feedback else agent
+    """`agent` run as `config` deploys it: its joint input blended with its own previous command (Feedback), its
+    commands low-passed (Smoothed)."""
+    agent = Feedback(agent, config.feedback, config.feedback_joints) if config.feedback else agent
+    return Smoothed(agent, config.smooth) if config.smooth else agent
 
 
 def recorded_blend(model_path: str | Path) -> tuple[float, tuple[int, ...] | None]:
@@ -203,7 +230,7 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     task = StackingTask()
     results = {"model": agent.name, "artifact": str(model_path), "backend": backend, "speed": config.speed,
                "trials": config.trials, "steps": config.steps, "model_rate_hz": config.rate_hz * config.speed,
-               "feedback": config.feedback, "feedback_joints": config.feedback_joints,
+               "feedback": config.feedback, "feedback_joints": config.feedback_joints, "smooth": config.smooth,
                "servo": task.servo_config.to_dict(), "positions": {}}
     latencies = []
     jobs = [(p, k) for p in config.positions for k in range(config.trials)]

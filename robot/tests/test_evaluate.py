@@ -184,6 +184,40 @@ def test_feedback_blends_the_previous_command_into_the_named_joints(share, joint
     np.testing.assert_array_equal(seen[-1], measured[2])  # a new trial starts from the measured joints
 
 
+@pytest.mark.parametrize("share", [0.25, 0.5])
+def test_smoothed_sends_a_moving_average_of_the_commands_and_keeps_the_raw_ones_inside(share):
+    from robot.evaluate import Feedback, Smoothed
+
+    inner = Feedback(_Recorder(), 1.0)
+    agent = Smoothed(inner, share)
+    frame = np.zeros((64, 64, 3), np.uint8)
+    measured = [np.full(8, v) for v in (0.0, 4.0, 8.0)]
+    sent = [agent.act(frame, m)[0] for m in measured]
+    # raw commands: the recorder's input plus one, its input its own previous raw command (Feedback share 1)
+    np.testing.assert_array_equal(sent[0], np.full(8, 1.0))
+    np.testing.assert_allclose(sent[1], np.full(8, share * 1.0 + (1 - share) * 2.0), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sent[2], np.full(8, share * sent[1][0] + (1 - share) * 3.0), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(inner.agent.inputs[2], np.full(8, 2.0))  # fed back raw, not sent
+    agent.reset()
+    np.testing.assert_array_equal(agent.act(frame, measured[2])[0], np.full(8, 9.0))  # a new trial: no history
+
+
+def test_evaluate_records_its_smoothing_and_refuses_a_share_outside_0_1(artifacts, tmp_path):
+    for bad in (1.0, -0.1):
+        with pytest.raises(ValueError, match=f"EvalConfig.smooth: {bad}"):
+            EvalConfig(smooth=bad)
+    config = EvalConfig(positions=("C",), trials=2, steps=12, smooth=0.5)
+    result = evaluate(artifacts["sarnn"], "rust", tmp_path, config, progress=False)
+    assert result["smooth"] == 0.5
+    sent = read_trials(tmp_path / "trajectories" / "sarnn" / "C.npz").commanded[0]
+    plain = evaluate(artifacts["sarnn"], "rust", tmp_path / "plain", EvalConfig(positions=("C",), trials=2, steps=12),
+                     progress=False)
+    raw = read_trials(tmp_path / "plain" / "trajectories" / "sarnn" / "C.npz").commanded[0]
+    assert plain["smooth"] == 0.0
+    np.testing.assert_array_equal(sent[0], raw[0])  # the same first command; after it the arm moves otherwise
+    assert not np.allclose(sent[1:], raw[1:])
+
+
 def test_evaluate_records_its_feedback_and_refuses_a_share_outside_0_1(artifacts, tmp_path):
     with pytest.raises(ValueError, match="EvalConfig.feedback: 1.5"):
         EvalConfig(feedback=1.5)

@@ -66,26 +66,31 @@ def training_record(run_dir: str | os.PathLike) -> dict:
 WEIGHTS = ("best", "latest", "checkpoint")
 
 
-def _deploy(feedback: float, joints, joint_dim: int) -> dict:
-    """A record's "deploy": the share of its own previous command in the joint input, at `joints` (None: all)."""
+def _deploy(feedback: float, joints, joint_dim: int, smooth: float = 0.0) -> dict:
+    """A record's "deploy": the share of its own previous command in the joint input, at `joints` (None: all), and,
+    where not 0, the share of the previous command sent in each command sent (`smooth`, robot.evaluate.Smoothed)."""
     if not 0.0 <= feedback <= 1.0:
         raise ValueError(f"feedback: {feedback} is not in [0, 1]")
     if any(not 0 <= j < joint_dim for j in joints or ()):
         raise ValueError(f"feedback_joints: {list(joints)} names a joint outside the model's {joint_dim}")
-    return {"feedback": feedback, "feedback_joints": list(joints or []) or None}
+    if not 0.0 <= smooth < 1.0:
+        raise ValueError(f"smooth: {smooth} is not in [0, 1)")
+    deploy = {"feedback": feedback, "feedback_joints": list(joints or []) or None}
+    return {**deploy, "smooth": smooth} if smooth else deploy
 
 
 def redeploy(model: str | os.PathLike, feedback: float, feedback_joints: tuple[int, ...] | None,
-             reason: str) -> Path:
-    """A shipped model's record (MODEL.json beside MODEL.safetensors) given a new joint-input blend to be run with;
-    the blend it replaces goes to its "deploy_history" with the date and `reason`. The weights are not touched."""
+             reason: str, smooth: float = 0.0) -> Path:
+    """A shipped model's record (MODEL.json beside MODEL.safetensors) given a new joint-input blend and command
+    smoothing to be run with; the deploy it replaces goes to its "deploy_history" with the date and `reason`. The
+    weights are not touched."""
     path = Path(model).with_suffix(".json")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: missing (a shipped model's record, written by `hsarnn ship`)")
     record = json.loads(path.read_text())
     if not reason.strip():
         raise ValueError(f"{path}: a new blend needs a reason, to be kept in its deploy_history")
-    new = _deploy(feedback, feedback_joints, record["model_config"]["joint_dim"])
+    new = _deploy(feedback, feedback_joints, record["model_config"]["joint_dim"], smooth)
     history = record.setdefault("deploy_history", [])
     history.append({"deploy": record.get("deploy"), "replaced_by": new, "reason": reason,
                     "date": datetime.date.today().isoformat()})

@@ -103,7 +103,7 @@ def _deploy(args: argparse.Namespace) -> None:
     from reference.record import redeploy
 
     joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
-    print(f"wrote {redeploy(args.model, args.feedback, joints, args.reason)}")
+    print(f"wrote {redeploy(args.model, args.feedback, joints, args.reason, args.smooth)}")
 
 
 def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], trials: int, seed: int = 0,
@@ -121,7 +121,8 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
             out = Path(tmp) / f"{speed:g}x"
             command = [sys.executable, "-m", "robot.cli", "eval", "--model", str(artifact), "--speed", f"{speed:g}",
                        "--positions", positions, "--trials", str(trials), "--seed", str(seed), "--out", str(out)]
-            command += ["--feedback", repr(feedback)]  # explicit: never a record's that may lie beside the artifact
+            # explicit: never a record's that may lie beside the artifact
+            command += ["--feedback", repr(feedback), "--smooth", "0"]
             if feedback and feedback_joints:  # TrainConfig's () and None both mean every joint, eval's default
                 command += ["--feedback-joints", ",".join(str(j) for j in feedback_joints)]
             done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
@@ -436,7 +437,7 @@ def _between(args: argparse.Namespace) -> None:
 
 
 def _eval(args: argparse.Namespace) -> None:
-    from .evaluate import EvalConfig, evaluate
+    from .evaluate import EvalConfig, evaluate, recorded_smooth
 
     positions = tuple(p.strip() for p in args.positions.split(",") if p.strip())
     feedback, joints = _joint_input_blend(args)
@@ -444,8 +445,13 @@ def _eval(args: argparse.Namespace) -> None:
         print(f"hsarnn eval: note: the joint input blends in {feedback:g} of the model's previous command, as its "
               f"record {args.model.with_suffix('.json')} deploys it (--feedback 0 for measured joints only)",
               file=sys.stderr)
+    smooth = recorded_smooth(args.model) if args.smooth is None else args.smooth
+    if args.smooth is None and smooth:
+        print(f"hsarnn eval: note: each command sent keeps {smooth:g} of the one before, as its record "
+              f"{args.model.with_suffix('.json')} deploys it (--smooth 0 for the commands as they come)",
+              file=sys.stderr)
     config = EvalConfig(speed=args.speed, positions=positions, trials=args.trials, steps=args.steps, seed=args.seed,
-                        feedback=feedback, feedback_joints=joints, smooth=args.smooth)
+                        feedback=feedback, feedback_joints=joints, smooth=smooth)
     result = evaluate(args.model, args.backend, args.out, config)
     print((args.out / "table.md").read_text(), end="")
     print(f"step latency ({args.backend}): p50 {result['latency_ms']['p50']:.3f} ms, p99 {result['latency_ms']['p99']:.3f} ms; "
@@ -453,14 +459,14 @@ def _eval(args: argparse.Namespace) -> None:
 
 
 def _reach(args: argparse.Namespace) -> None:
-    from .evaluate import EvalConfig, deployed, policy, recorded_blend
+    from .evaluate import EvalConfig, deployed, policy, recorded_blend, recorded_smooth
     from .reach import ReachConfig, markdown, reach_map, write
 
     config = ReachConfig(step_mm=args.step_mm, speed=args.speed)
     for path in args.models:
-        feedback, joints = recorded_blend(path)  # as sweep: each model on the joint input it is deployed with
-        rows = reach_map(deployed(policy(path, args.backend), EvalConfig(feedback=feedback, feedback_joints=joints)),
-                         config)
+        feedback, joints = recorded_blend(path)  # as sweep: each model as it is deployed
+        deployment = EvalConfig(feedback=feedback, feedback_joints=joints, smooth=recorded_smooth(path))
+        rows = reach_map(deployed(policy(path, args.backend), deployment), config)
         print(markdown(path.stem, rows), end="")
         print("wrote " + ", ".join(str(p) for p in write(path.stem, rows, args.out, config)))
 
@@ -631,11 +637,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "trained to feed back, --feedback-joints; the others read measured joints)")
     p.set_defaults(func=_ship)
 
-    p = sub.add_parser("deploy", help="give a shipped model's record a new joint-input blend to be run with (`hsarnn "
+    p = sub.add_parser("deploy", help="give a shipped model's record a new joint-input blend and command smoothing to be run with (`hsarnn "
                        "eval` and `sweep` read it); the one it replaces is kept in its deploy_history")
     p.add_argument("model", type=Path, help="MODEL.safetensors, its record MODEL.json beside it")
     p.add_argument("--feedback", required=True, type=float, help="the share of its own previous command in the input")
     p.add_argument("--feedback-joints", metavar="I,J,...", help="the joints that blend takes (default: every joint)")
+    p.add_argument("--smooth", type=float, default=0.0, help="the share of the previous command sent in each command "
+                   "sent (`hsarnn eval --smooth`; 0, the default: the commands as they come)")
     p.add_argument("--reason", required=True, help="why, with the measurement; kept in the record")
     p.set_defaults(func=_deploy)
 
@@ -765,8 +773,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "rest measured (0: measured only; EIPL's test.py --input_param is 1 minus it); default: the "
                    "\"deploy\" blend of the record MODEL.json beside the artifact (`hsarnn ship`), else 0")
     p.add_argument("--feedback-joints", metavar="I,J,...", help="blend only these joint indices (default: all)")
-    p.add_argument("--smooth", type=float, default=0.0, help="share of the previous command sent in the command "
-                   "sent now, an exponential moving average of the model's commands (0, the default: as they come)")
+    p.add_argument("--smooth", type=float, help="share of the previous command sent in the command sent now, an "
+                   "exponential moving average of the model's commands (0: as they come); default: the \"deploy\" "
+                   "smoothing of the record beside the artifact (`hsarnn deploy --smooth`), else 0")
     p.add_argument("--out", required=True, type=Path, help="directory: <model>.json, table.md, trajectories/, <model>_C.gif")
     p.set_defaults(func=_eval)
 

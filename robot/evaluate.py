@@ -153,22 +153,38 @@ def deployed(agent, config: EvalConfig):
     return Smoothed(agent, config.smooth) if config.smooth else agent
 
 
-def recorded_blend(model_path: str | Path) -> tuple[float, tuple[int, ...] | None]:
-    """The joint-input blend (EvalConfig.feedback, .feedback_joints) a shipped model is run with: the "deploy" of
-    its record, MODEL.json beside MODEL.safetensors (`hsarnn ship`); measured joints only (0) without one."""
+def _recorded_deploy(model_path: str | Path) -> tuple[Path, dict | None]:
+    """The "deploy" of a shipped model's record, MODEL.json beside MODEL.safetensors (`hsarnn ship`, `deploy`)."""
     record = Path(model_path).with_suffix(".json")
     if not record.is_file():
-        return 0.0, None
+        return record, None
     try:
         deploy = json.loads(record.read_text()).get("deploy")
     except (json.JSONDecodeError, AttributeError) as e:
         raise ValueError(f"{record}: not a JSON object ({e})") from None
-    if not deploy:
-        return 0.0, None
-    if not isinstance(deploy, dict) or not isinstance(deploy.get("feedback"), (int, float)):
+    if deploy and (not isinstance(deploy, dict) or not isinstance(deploy.get("feedback"), (int, float))):
         raise ValueError(f"{record}: deploy: {deploy!r} has no numeric \"feedback\"")
+    return record, deploy or None
+
+
+def recorded_blend(model_path: str | Path) -> tuple[float, tuple[int, ...] | None]:
+    """The joint-input blend (EvalConfig.feedback, .feedback_joints) a shipped model is run with, from its record's
+    "deploy"; measured joints only (0) without one."""
+    _, deploy = _recorded_deploy(model_path)
+    if deploy is None:
+        return 0.0, None
     joints = deploy.get("feedback_joints")
     return float(deploy["feedback"]), tuple(int(j) for j in joints) if joints else None
+
+
+def recorded_smooth(model_path: str | Path) -> float:
+    """The command smoothing (EvalConfig.smooth) a shipped model is run with, from its record's "deploy"; 0 (its
+    commands as they come) without one."""
+    record, deploy = _recorded_deploy(model_path)
+    smooth = (deploy or {}).get("smooth", 0.0)
+    if not isinstance(smooth, (int, float)) or not 0.0 <= smooth < 1.0:
+        raise ValueError(f"{record}: deploy: smooth {smooth!r} is not a number in [0, 1)")
+    return float(smooth)
 
 
 def policy(path: str | Path, backend: str):

@@ -9,20 +9,20 @@ from pathlib import Path
 import numpy as np
 
 from .analyze import _model_order
-from .evaluate import EvalConfig, evaluate, recorded_blend
+from .evaluate import EvalConfig, evaluate, recorded_blend, recorded_smooth
 from .scene import TAUGHT
 
 
 def sweep(models: list[Path], speeds: list[float], out: Path, trials: int, positions: tuple[str, ...],
           backend: str = "rust", progress: bool = True, steps: int = EvalConfig.steps) -> dict:
-    """Evaluates every model at every speed, each on the blend its record deploys it with (`recorded_blend`),
+    """Evaluates every model at every speed, each as its record deploys it (`recorded_blend`, `recorded_smooth`),
     into OUT/<k>x/, then writes OUT/sweep.json, sweep.md and success_vs_speed.png from what is there."""
-    blends = {model: recorded_blend(model) for model in models}
+    deployments = {model: (*recorded_blend(model), recorded_smooth(model)) for model in models}
     for speed in speeds:
         for model in models:
-            feedback, joints = blends[model]
+            feedback, joints, smooth = deployments[model]
             config = EvalConfig(speed=speed, trials=trials, positions=positions, steps=steps, feedback=feedback,
-                                feedback_joints=joints)
+                                feedback_joints=joints, smooth=smooth)
             evaluate(model, backend, out / f"{speed:g}x", config, progress=progress)
     return summarise(out)
 

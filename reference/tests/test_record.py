@@ -24,14 +24,27 @@ def test_a_new_blend_is_recorded_with_the_one_it_replaces(tmp_path):
     assert (tmp_path / "m.safetensors").read_bytes() == b"weights"
 
 
-@pytest.mark.parametrize("feedback, joints, reason, message", [
-    (1.5, None, "r", "feedback: 1.5 is not in"), (0.5, (8,), "r", r"feedback_joints: \[8\] names a joint outside"),
-    (0.5, None, " ", "needs a reason")])
-def test_a_bad_blend_leaves_the_record_as_it_was(tmp_path, feedback, joints, reason, message):
+def test_smoothing_is_recorded_where_it_is_not_0(tmp_path):
+    model = _shipped(tmp_path, {"feedback": 0.5, "feedback_joints": None})
+    redeploy(model, 0.5, None, "3x with smoothing", smooth=0.5)
+    assert json.loads((tmp_path / "m.json").read_text())["deploy"] == {"feedback": 0.5, "feedback_joints": None,
+                                                                       "smooth": 0.5}
+    redeploy(model, 0.5, None, "without")
+    record = json.loads((tmp_path / "m.json").read_text())
+    assert record["deploy"] == {"feedback": 0.5, "feedback_joints": None}
+    assert record["deploy_history"][-1]["deploy"]["smooth"] == 0.5
+
+
+@pytest.mark.parametrize("feedback, joints, reason, smooth, message", [
+    (1.5, None, "r", 0.0, "feedback: 1.5 is not in"),
+    (0.5, (8,), "r", 0.0, r"feedback_joints: \[8\] names a joint outside"),
+    (0.5, None, " ", 0.0, "needs a reason"), (0.5, None, "r", 1.0, r"smooth: 1.0 is not in \[0, 1\)"),
+    (0.5, None, "r", -0.1, "smooth: -0.1 is not in")])
+def test_a_bad_blend_leaves_the_record_as_it_was(tmp_path, feedback, joints, reason, smooth, message):
     model = _shipped(tmp_path, {"feedback": 0.5, "feedback_joints": None})
     before = (tmp_path / "m.json").read_text()
     with pytest.raises(ValueError, match=message):
-        redeploy(model, feedback, joints, reason)
+        redeploy(model, feedback, joints, reason, smooth)
     assert (tmp_path / "m.json").read_text() == before
 
 

@@ -93,14 +93,16 @@ def test_eval_and_sweep_deploy_a_model_on_the_blend_its_record_names(artifacts, 
     import shutil
 
     from robot.cli import main
-    from robot.evaluate import recorded_blend
+    from robot.evaluate import recorded_blend, recorded_smooth
     from robot.sweep import sweep
 
     shipped = tmp_path / "models" / "hsarnnst.safetensors"
     shipped.parent.mkdir()
     shutil.copyfile(artifacts["hsarnnst"], shipped)
-    shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": 0.5, "feedback_joints": [7]}}))
+    shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": 0.5, "feedback_joints": [7],
+                                                                   "smooth": 0.25}}))
     assert recorded_blend(shipped) == (0.5, (7,)) and recorded_blend(artifacts["sarnn"]) == (0.0, None)
+    assert recorded_smooth(shipped) == 0.25 and recorded_smooth(artifacts["sarnn"]) == 0.0
 
     def run(*flags):
         out = tmp_path / f"eval{len(flags)}"
@@ -109,22 +111,26 @@ def test_eval_and_sweep_deploy_a_model_on_the_blend_its_record_names(artifacts, 
         return json.loads((out / "hsarnnst.json").read_text())
 
     result = run()
-    assert (result["feedback"], result["feedback_joints"]) == (0.5, [7])
+    assert (result["feedback"], result["feedback_joints"], result["smooth"]) == (0.5, [7], 0.25)
     assert "as its record" in capsys.readouterr().err
     assert run("--feedback", "0")["feedback"] == 0.0
+    assert run("--feedback", "0", "--smooth", "0")["smooth"] == 0.0
     sweep([artifacts["sarnn"], shipped], [1.0], tmp_path / "sweep", trials=1, positions=("C",), progress=False, steps=3)
-    assert [json.loads((tmp_path / "sweep" / "1x" / f"{m}.json").read_text())["feedback"]
-            for m in ("sarnn", "hsarnnst")] == [0.0, 0.5]
+    assert [[json.loads((tmp_path / "sweep" / "1x" / f"{m}.json").read_text())[key] for key in ("feedback", "smooth")]
+            for m in ("sarnn", "hsarnnst")] == [[0.0, 0.0], [0.5, 0.25]]
     shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": "half"}}))
     with pytest.raises(ValueError, match="hsarnnst.json: deploy"):
         recorded_blend(shipped)
+    shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": 0.5, "smooth": 1}}))
+    with pytest.raises(ValueError, match=r"hsarnnst.json: deploy: smooth 1 is not a number in \[0, 1\)"):
+        recorded_smooth(shipped)
 
 
 def test_ship_records_the_joints_its_blend_takes_for_eval(tmp_path, capsys):
     """`hsarnn ship --feedback 1 --feedback-joints 7` of a kept run: eval reads back the fingers on the model's own
     commands and the arm on measured joints; a joint the model lacks is refused."""
     from robot.cli import main
-    from robot.evaluate import recorded_blend
+    from robot.evaluate import recorded_blend, recorded_smooth
 
     out = tmp_path / "sarnnst"
     assert main(["ship", "models/wip/sarnnst_own", "--out", str(out), "--feedback", "1", "--feedback-joints", "7"]) == 0
@@ -134,6 +140,9 @@ def test_ship_records_the_joints_its_blend_takes_for_eval(tmp_path, capsys):
     # `hsarnn deploy` gives the shipped record another blend, which eval then reads
     assert main(["deploy", str(out.with_suffix(".safetensors")), "--feedback", "0.75", "--reason", "a test"]) == 0
     assert recorded_blend(out.with_suffix(".safetensors")) == (0.75, None)
+    assert main(["deploy", str(out.with_suffix(".safetensors")), "--feedback", "0.75", "--smooth", "0.5",
+                 "--reason", "smoothed"]) == 0
+    assert recorded_smooth(out.with_suffix(".safetensors")) == 0.5
 
 
 @pytest.mark.parametrize("backend", ["rust", "torch"])

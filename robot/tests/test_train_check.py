@@ -50,10 +50,11 @@ def test_an_unknown_check_position_is_refused_before_training(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("feedback, joints, flags", [(0.0, None, ["--feedback", "0.0"]),
-                                                     (0.5, (7,), ["--feedback", "0.5", "--feedback-joints", "7"]),
-                                                     (0.25, None, ["--feedback", "0.25"]),
-                                                     (0.5, (), ["--feedback", "0.5"])])  # TrainConfig's every joint
+@pytest.mark.parametrize("feedback, joints, flags", [
+    (0.0, None, ["--feedback", "0.0", "--smooth", "0"]),
+    (0.5, (7,), ["--feedback", "0.5", "--smooth", "0", "--feedback-joints", "7"]),
+    (0.25, None, ["--feedback", "0.25", "--smooth", "0"]),
+    (0.5, (), ["--feedback", "0.5", "--smooth", "0"])])  # TrainConfig's every joint
 def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(tmp_path, monkeypatch, feedback, joints,
                                                                                 flags):
     import subprocess
@@ -74,7 +75,7 @@ def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(
     metrics = _closed_loop(tmp_path / "m.safetensors", "A", (1.0,), 2, seed=7, feedback=feedback, feedback_joints=joints)
     (command,) = commands
     assert command[command.index("--seed") + 1] == "7" and command[command.index("--trials") + 1] == "2"
-    # named even when 0, so that a record beside the artifact (`recorded_blend`) never chooses the check's blend
+    # named even when 0, so that a record beside the artifact (`recorded_blend`, `recorded_smooth`) never chooses them
     assert command[command.index("--out") + 2:] == flags
     assert metrics["success"] == 0.5 and metrics["cups_grasped"] == 2.0 and metrics["success_1x_A"] == 0.5
 

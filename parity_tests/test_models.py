@@ -107,13 +107,38 @@ def test_closed_loop_rollout_matches(artifact, data, dtype, record):
     if name.endswith("st"):
         # The decoded value is a bin centre: the same bin gives the same value to the bit.
         same = float(np.mean(actual == expected))
-        floor = 1.0 if dtype == "f64" else 0.999
-        record("rollout 400", f"{name} ({weights})", dtype, "same argmax bin (fraction)", same, floor)
-        assert same >= floor, f"{name}: the same bin in only {same:.4%} of (step, joint) pairs"
+        if dtype == "f64" or same == 1.0:
+            record("rollout 400", f"{name} ({weights})", dtype, "same argmax bin (fraction)", same, 1.0)
+            assert same == 1.0, f"{name}: the same bin in only {same:.4%} of (step, joint) pairs"
+        else:
+            # f32: where two bins' probabilities lie within rounding of each other, either side may pick either,
+            # and from there the two closed loops feed back different bins and part. So the first step at which
+            # they differ must be such a tie, found in f64 on the history both sides fed back until then.
+            gap = _first_split_gap(path, images, joints, expected, actual)
+            record("rollout 400", f"{name} ({weights})", dtype, "parted at a tie: the bins' probability gap", gap, 1e-4)
+            assert gap < 1e-4, f"{name}: the rollouts part where f64 tells the two bins apart by {gap:.2e}"
     else:
         # f32: rounding compounds through 400 fed-back steps; 1e-3 normalised joint units is the floor.
         tol = 1e-9 if dtype == "f64" else 1e-3
         record("rollout 400", f"{name} ({weights})", dtype, "joints", assert_close(actual, expected, tol, f"{name} rollout"), tol)
+
+
+def _first_split_gap(path, images, joints, expected, actual) -> float:
+    """At the first (step, joint) where two ST rollouts decoded different bins, how far apart f64 puts the two bins'
+    probabilities (relative to the larger), the reference run in f64 on the joints both fed back before that step."""
+    step, joint = np.argwhere(actual != expected)[0]
+    model = load_artifact(path).model.double()
+    fed = torch.from_numpy(expected).double()
+    state = None
+    with torch.no_grad():
+        for t in range(step + 1):
+            x = fed[t - 1][None] if t else joints[:, 0].double()
+            out = model.step(images[:, t].double(), x, state, with_image=False)
+            state = out.state
+    centres = model.softmax_transform.centres(fed)
+    chosen = [int(torch.argmin((centres - float(v)).abs())) for v in (expected[step, joint], actual[step, joint])]
+    p = out.joint_distribution[0, joint, chosen]
+    return float((p[0] - p[1]).abs() / p.max())
 
 
 def test_engine_refuses_bad_artifacts_and_inputs(tmp_path):

@@ -637,8 +637,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "trained to feed back, --feedback-joints; the others read measured joints)")
     p.set_defaults(func=_ship)
 
-    p = sub.add_parser("deploy", help="give a shipped model's record a new joint-input blend and command smoothing to be run with (`hsarnn "
-                       "eval` and `sweep` read it); the one it replaces is kept in its deploy_history")
+    p = sub.add_parser("deploy", help="give a shipped model's record a new joint-input blend and command smoothing "
+                       "to be run with (`hsarnn eval`, `sweep` and `reach` read them); the deploy it replaces is kept "
+                       "in its deploy_history")
     p.add_argument("model", type=Path, help="MODEL.safetensors, its record MODEL.json beside it")
     p.add_argument("--feedback", required=True, type=float, help="the share of its own previous command in the input")
     p.add_argument("--feedback-joints", metavar="I,J,...", help="the joints that blend takes (default: every joint)")

@@ -66,21 +66,26 @@ def training_record(run_dir: str | os.PathLike) -> dict:
 WEIGHTS = ("best", "latest", "checkpoint")
 
 
-def _deploy(feedback: float, joints, joint_dim: int, smooth: float = 0.0) -> dict:
+def _deploy(feedback: float, joints, joint_dim: int, smooth: float = 0.0, time_smooth: float = 0.0) -> dict:
     """A record's "deploy": the share of its own previous command in the joint input, at `joints` (None: all), and,
-    where not 0, the share of the previous command sent in each command sent (`smooth`, robot.evaluate.Smoothed)."""
+    where not 0, the share of the previous command sent in each command sent, per control step (`smooth`) or per
+    lesson step (`time_smooth`) (robot.evaluate.EvalConfig.step_smooth)."""
     if not 0.0 <= feedback <= 1.0:
         raise ValueError(f"feedback: {feedback} is not in [0, 1]")
     if any(not 0 <= j < joint_dim for j in joints or ()):
         raise ValueError(f"feedback_joints: {list(joints)} names a joint outside the model's {joint_dim}")
-    if not 0.0 <= smooth < 1.0:
-        raise ValueError(f"smooth: {smooth} is not in [0, 1)")
+    shares = {"smooth": smooth, "time_smooth": time_smooth}
+    for name, share in shares.items():
+        if not 0.0 <= share < 1.0:
+            raise ValueError(f"{name}: {share} is not in [0, 1)")
+    if smooth and time_smooth:
+        raise ValueError(f"smooth {smooth} and time_smooth {time_smooth}: one or the other")
     deploy = {"feedback": feedback, "feedback_joints": list(joints or []) or None}
-    return {**deploy, "smooth": smooth} if smooth else deploy
+    return {**deploy, **{name: share for name, share in shares.items() if share}}
 
 
 def redeploy(model: str | os.PathLike, feedback: float, feedback_joints: tuple[int, ...] | None,
-             reason: str, smooth: float = 0.0) -> Path:
+             reason: str, smooth: float = 0.0, time_smooth: float = 0.0) -> Path:
     """A shipped model's record (MODEL.json beside MODEL.safetensors) given a new joint-input blend and command
     smoothing to be run with; the deploy it replaces goes to its "deploy_history" with the date and `reason`. The
     weights are not touched."""
@@ -90,7 +95,7 @@ def redeploy(model: str | os.PathLike, feedback: float, feedback_joints: tuple[i
     record = json.loads(path.read_text())
     if not reason.strip():
         raise ValueError(f"{path}: a new blend needs a reason, to be kept in its deploy_history")
-    new = _deploy(feedback, feedback_joints, record["model_config"]["joint_dim"], smooth)
+    new = _deploy(feedback, feedback_joints, record["model_config"]["joint_dim"], smooth, time_smooth)
     history = record.setdefault("deploy_history", [])
     history.append({"deploy": record.get("deploy"), "replaced_by": new, "reason": reason,
                     "date": datetime.date.today().isoformat()})

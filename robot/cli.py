@@ -103,7 +103,7 @@ def _deploy(args: argparse.Namespace) -> None:
     from reference.record import redeploy
 
     joints = None if args.feedback_joints is None else _named_joints(args.feedback_joints, "--feedback-joints")
-    print(f"wrote {redeploy(args.model, args.feedback, joints, args.reason, args.smooth)}")
+    print(f"wrote {redeploy(args.model, args.feedback, joints, args.reason, args.smooth, args.time_smooth)}")
 
 
 def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], trials: int, seed: int = 0,
@@ -445,13 +445,16 @@ def _eval(args: argparse.Namespace) -> None:
         print(f"hsarnn eval: note: the joint input blends in {feedback:g} of the model's previous command, as its "
               f"record {args.model.with_suffix('.json')} deploys it (--feedback 0 for measured joints only)",
               file=sys.stderr)
-    smooth = recorded_smooth(args.model) if args.smooth is None else args.smooth
-    if args.smooth is None and smooth:
-        print(f"hsarnn eval: note: each command sent keeps {smooth:g} of the one before, as its record "
-              f"{args.model.with_suffix('.json')} deploys it (--smooth 0 for the commands as they come)",
-              file=sys.stderr)
+    if args.smooth is None and args.time_smooth is None:
+        smooth, time_smooth = recorded_smooth(args.model)
+        if smooth or time_smooth:
+            print(f"hsarnn eval: note: each command sent keeps {smooth or time_smooth:g} of the one before"
+                  f"{' per lesson step' if time_smooth else ''}, as its record {args.model.with_suffix('.json')} "
+                  f"deploys it (--smooth 0 for the commands as they come)", file=sys.stderr)
+    else:
+        smooth, time_smooth = args.smooth or 0.0, args.time_smooth or 0.0
     config = EvalConfig(speed=args.speed, positions=positions, trials=args.trials, steps=args.steps, seed=args.seed,
-                        feedback=feedback, feedback_joints=joints, smooth=smooth)
+                        feedback=feedback, feedback_joints=joints, smooth=smooth, time_smooth=time_smooth)
     result = evaluate(args.model, args.backend, args.out, config)
     print((args.out / "table.md").read_text(), end="")
     print(f"step latency ({args.backend}): p50 {result['latency_ms']['p50']:.3f} ms, p99 {result['latency_ms']['p99']:.3f} ms; "
@@ -465,7 +468,9 @@ def _reach(args: argparse.Namespace) -> None:
     config = ReachConfig(step_mm=args.step_mm, speed=args.speed)
     for path in args.models:
         feedback, joints = recorded_blend(path)  # as sweep: each model as it is deployed
-        deployment = EvalConfig(feedback=feedback, feedback_joints=joints, smooth=recorded_smooth(path))
+        smooth, time_smooth = recorded_smooth(path)
+        deployment = EvalConfig(speed=args.speed, feedback=feedback, feedback_joints=joints, smooth=smooth,
+                                time_smooth=time_smooth)
         rows = reach_map(deployed(policy(path, args.backend), deployment), config)
         print(markdown(path.stem, rows), end="")
         print("wrote " + ", ".join(str(p) for p in write(path.stem, rows, args.out, config)))
@@ -645,6 +650,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--feedback-joints", metavar="I,J,...", help="the joints that blend takes (default: every joint)")
     p.add_argument("--smooth", type=float, default=0.0, help="the share of the previous command sent in each command "
                    "sent (`hsarnn eval --smooth`; 0, the default: the commands as they come)")
+    p.add_argument("--time-smooth", type=float, default=0.0, help="as --smooth, but the share per lesson step, the "
+                   "same time constant at every speed (`hsarnn eval --time-smooth`; instead of --smooth)")
     p.add_argument("--reason", required=True, help="why, with the measurement; kept in the record")
     p.set_defaults(func=_deploy)
 
@@ -777,6 +784,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--smooth", type=float, help="share of the previous command sent in the command sent now, an "
                    "exponential moving average of the model's commands (0: as they come); default: the \"deploy\" "
                    "smoothing of the record beside the artifact (`hsarnn deploy --smooth`), else 0")
+    p.add_argument("--time-smooth", type=float, help="as --smooth, but the share kept per lesson step (1 / 10 Hz): "
+                   "at kx each control step keeps its k-th root, so the filter's time constant is the same at every "
+                   "speed (instead of --smooth; default: the record's, as --smooth)")
     p.add_argument("--out", required=True, type=Path, help="directory: <model>.json, table.md, trajectories/, <model>_C.gif")
     p.set_defaults(func=_eval)
 

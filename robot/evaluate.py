@@ -42,12 +42,24 @@ class EvalConfig:
     feedback: float = 0.0
     feedback_joints: tuple[int, ...] | None = None
     smooth: float = 0.0  # share of the previous command sent in the one sent now; see Smoothed
+    # the same share per lesson step (1 / rate_hz) instead of per control step: at `speed` each step keeps
+    # time_smooth ** (1 / speed), so the filter's time constant is one at every speed (step_smooth)
+    time_smooth: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.feedback <= 1.0:
             raise ValueError(f"EvalConfig.feedback: {self.feedback} is not in [0, 1]")
-        if not 0.0 <= self.smooth < 1.0:
-            raise ValueError(f"EvalConfig.smooth: {self.smooth} is not in [0, 1)")
+        for name in ("smooth", "time_smooth"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"EvalConfig.{name}: {getattr(self, name)} is not in [0, 1)")
+        if self.smooth and self.time_smooth:
+            raise ValueError(f"EvalConfig: smooth {self.smooth} and time_smooth {self.time_smooth}: one or the other")
+
+    @property
+    def step_smooth(self) -> float:
+        """The share of the previous command each control step keeps (Smoothed): `smooth`, or `time_smooth`
+        spread over the `speed` control steps of one lesson step."""
+        return self.time_smooth ** (1.0 / self.speed) if self.time_smooth else self.smooth
 
 
 class TorchPolicy:
@@ -150,7 +162,7 @@ def deployed(agent, config: EvalConfig):
     """`agent` run as `config` deploys it: its joint input blended with its own previous command (Feedback), its
     commands low-passed (Smoothed)."""
     agent = Feedback(agent, config.feedback, config.feedback_joints) if config.feedback else agent
-    return Smoothed(agent, config.smooth) if config.smooth else agent
+    return Smoothed(agent, config.step_smooth) if config.step_smooth else agent
 
 
 def _recorded_deploy(model_path: str | Path) -> tuple[Path, dict | None]:
@@ -177,14 +189,19 @@ def recorded_blend(model_path: str | Path) -> tuple[float, tuple[int, ...] | Non
     return float(deploy["feedback"]), tuple(int(j) for j in joints) if joints else None
 
 
-def recorded_smooth(model_path: str | Path) -> float:
-    """The command smoothing (EvalConfig.smooth) a shipped model is run with, from its record's "deploy"; 0 (its
-    commands as they come) without one."""
+def recorded_smooth(model_path: str | Path) -> tuple[float, float]:
+    """The command smoothing (EvalConfig.smooth, .time_smooth) a shipped model is run with, from its record's
+    "deploy"; 0 and 0 (its commands as they come) without one."""
     record, deploy = _recorded_deploy(model_path)
-    smooth = (deploy or {}).get("smooth", 0.0)
-    if not isinstance(smooth, (int, float)) or not 0.0 <= smooth < 1.0:
-        raise ValueError(f"{record}: deploy: smooth {smooth!r} is not a number in [0, 1)")
-    return float(smooth)
+    shares = []
+    for name in ("smooth", "time_smooth"):
+        share = (deploy or {}).get(name, 0.0)
+        if not isinstance(share, (int, float)) or not 0.0 <= share < 1.0:
+            raise ValueError(f"{record}: deploy: {name} {share!r} is not a number in [0, 1)")
+        shares.append(float(share))
+    if all(shares):
+        raise ValueError(f"{record}: deploy: smooth {shares[0]} and time_smooth {shares[1]}: one or the other")
+    return shares[0], shares[1]
 
 
 def policy(path: str | Path, backend: str):
@@ -246,7 +263,8 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
     task = StackingTask()
     results = {"model": agent.name, "artifact": str(model_path), "backend": backend, "speed": config.speed,
                "trials": config.trials, "steps": config.steps, "model_rate_hz": config.rate_hz * config.speed,
-               "feedback": config.feedback, "feedback_joints": config.feedback_joints, "smooth": config.smooth,
+               "feedback": config.feedback, "feedback_joints": config.feedback_joints, "smooth": config.step_smooth,
+               "time_smooth": config.time_smooth,
                "servo": task.servo_config.to_dict(), "positions": {}}
     latencies = []
     jobs = [(p, k) for p in config.positions for k in range(config.trials)]

@@ -17,12 +17,12 @@ def sweep(models: list[Path], speeds: list[float], out: Path, trials: int, posit
           backend: str = "rust", progress: bool = True, steps: int = EvalConfig.steps) -> dict:
     """Evaluates every model at every speed, each as its record deploys it (`recorded_blend`, `recorded_smooth`),
     into OUT/<k>x/, then writes OUT/sweep.json, sweep.md and success_vs_speed.png from what is there."""
-    deployments = {model: (*recorded_blend(model), recorded_smooth(model)) for model in models}
+    deployments = {model: (*recorded_blend(model), *recorded_smooth(model)) for model in models}
     for speed in speeds:
         for model in models:
-            feedback, joints, smooth = deployments[model]
+            feedback, joints, smooth, time_smooth = deployments[model]
             config = EvalConfig(speed=speed, trials=trials, positions=positions, steps=steps, feedback=feedback,
-                                feedback_joints=joints, smooth=smooth)
+                                feedback_joints=joints, smooth=smooth, time_smooth=time_smooth)
             evaluate(model, backend, out / f"{speed:g}x", config, progress=progress)
     return summarise(out)
 

@@ -33,18 +33,23 @@ def test_smoothing_is_recorded_where_it_is_not_0(tmp_path):
     record = json.loads((tmp_path / "m.json").read_text())
     assert record["deploy"] == {"feedback": 0.5, "feedback_joints": None}
     assert record["deploy_history"][-1]["deploy"]["smooth"] == 0.5
+    redeploy(model, 0.75, None, "in time", time_smooth=0.3)
+    assert json.loads((tmp_path / "m.json").read_text())["deploy"] == {"feedback": 0.75, "feedback_joints": None,
+                                                                       "time_smooth": 0.3}
 
 
-@pytest.mark.parametrize("feedback, joints, reason, smooth, message", [
-    (1.5, None, "r", 0.0, "feedback: 1.5 is not in"),
-    (0.5, (8,), "r", 0.0, r"feedback_joints: \[8\] names a joint outside"),
-    (0.5, None, " ", 0.0, "needs a reason"), (0.5, None, "r", 1.0, r"smooth: 1.0 is not in \[0, 1\)"),
-    (0.5, None, "r", -0.1, "smooth: -0.1 is not in")])
-def test_a_bad_blend_leaves_the_record_as_it_was(tmp_path, feedback, joints, reason, smooth, message):
+@pytest.mark.parametrize("feedback, joints, reason, smooth, time_smooth, message", [
+    (1.5, None, "r", 0.0, 0.0, "feedback: 1.5 is not in"),
+    (0.5, (8,), "r", 0.0, 0.0, r"feedback_joints: \[8\] names a joint outside"),
+    (0.5, None, " ", 0.0, 0.0, "needs a reason"), (0.5, None, "r", 1.0, 0.0, r"smooth: 1.0 is not in \[0, 1\)"),
+    (0.5, None, "r", -0.1, 0.0, "smooth: -0.1 is not in"),
+    (0.5, None, "r", 0.0, 1.0, r"time_smooth: 1.0 is not in \[0, 1\)"),
+    (0.5, None, "r", 0.5, 0.3, "smooth 0.5 and time_smooth 0.3: one or the other")])
+def test_a_bad_blend_leaves_the_record_as_it_was(tmp_path, feedback, joints, reason, smooth, time_smooth, message):
     model = _shipped(tmp_path, {"feedback": 0.5, "feedback_joints": None})
     before = (tmp_path / "m.json").read_text()
     with pytest.raises(ValueError, match=message):
-        redeploy(model, feedback, joints, reason, smooth)
+        redeploy(model, feedback, joints, reason, smooth, time_smooth)
     assert (tmp_path / "m.json").read_text() == before
 
 

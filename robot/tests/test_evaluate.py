@@ -102,7 +102,7 @@ def test_eval_and_sweep_deploy_a_model_on_the_blend_its_record_names(artifacts, 
     shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": 0.5, "feedback_joints": [7],
                                                                    "smooth": 0.25}}))
     assert recorded_blend(shipped) == (0.5, (7,)) and recorded_blend(artifacts["sarnn"]) == (0.0, None)
-    assert recorded_smooth(shipped) == 0.25 and recorded_smooth(artifacts["sarnn"]) == 0.0
+    assert recorded_smooth(shipped) == (0.25, 0.0) and recorded_smooth(artifacts["sarnn"]) == (0.0, 0.0)
 
     def run(*flags):
         out = tmp_path / f"eval{len(flags)}"
@@ -115,6 +115,7 @@ def test_eval_and_sweep_deploy_a_model_on_the_blend_its_record_names(artifacts, 
     assert "as its record" in capsys.readouterr().err
     assert run("--feedback", "0")["feedback"] == 0.0
     assert run("--feedback", "0", "--smooth", "0")["smooth"] == 0.0
+    assert [run("--time-smooth", "0.125", "--speed", "3")[key] for key in ("smooth", "time_smooth")] == [0.5, 0.125]
     sweep([artifacts["sarnn"], shipped], [1.0], tmp_path / "sweep", trials=1, positions=("C",), progress=False, steps=3)
     assert [[json.loads((tmp_path / "sweep" / "1x" / f"{m}.json").read_text())[key] for key in ("feedback", "smooth")]
             for m in ("sarnn", "hsarnnst")] == [[0.0, 0.0], [0.5, 0.25]]
@@ -124,6 +125,39 @@ def test_eval_and_sweep_deploy_a_model_on_the_blend_its_record_names(artifacts, 
     shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": 0.5, "smooth": 1}}))
     with pytest.raises(ValueError, match=r"hsarnnst.json: deploy: smooth 1 is not a number in \[0, 1\)"):
         recorded_smooth(shipped)
+    shipped.with_suffix(".json").write_text(json.dumps({"deploy": {"feedback": 0.5, "smooth": 0.5, "time_smooth": 0.5}}))
+    with pytest.raises(ValueError, match="hsarnnst.json: deploy: smooth 0.5 and time_smooth 0.5: one or the other"):
+        recorded_smooth(shipped)
+
+
+def test_time_smooth_keeps_one_time_constant_at_every_speed(artifacts, tmp_path):
+    """EvalConfig.time_smooth S: at kx each control step keeps S ** (1 / k), so a command stepped from 0 to 1 has
+    closed 1 - S of the gap after one lesson step (100 ms) at every speed: k control steps at kx, one at 1x."""
+    from robot.cli import main
+    from robot.evaluate import Smoothed, recorded_smooth
+
+    for speed in (1.0, 2.0, 3.0):
+        agent = Smoothed(_Constant(0.0), EvalConfig(speed=speed, time_smooth=0.3).step_smooth)
+        frame = np.zeros((64, 64, 3), np.uint8)
+        agent.act(frame, np.zeros(8))
+        agent.agent.value = 1.0
+        sent = [agent.act(frame, np.zeros(8))[0][0] for _ in range(int(speed))]
+        assert abs(sent[-1] - 0.7) < 1e-12, (speed, sent)
+    assert EvalConfig(speed=3.0, smooth=0.3).step_smooth == 0.3  # smooth stays per control step
+    with pytest.raises(ValueError, match="EvalConfig: smooth 0.5 and time_smooth 0.5: one or the other"):
+        EvalConfig(smooth=0.5, time_smooth=0.5)
+    with pytest.raises(ValueError, match=r"EvalConfig.time_smooth: 1.0 is not in \[0, 1\)"):
+        EvalConfig(time_smooth=1.0)
+    shipped = tmp_path / "sarnn.safetensors"
+    shipped.write_bytes(artifacts["sarnn"].read_bytes())
+    shipped.with_suffix(".json").write_text(json.dumps({"model_config": {"joint_dim": 8}, "deploy": {"feedback": 0.0}}))
+    assert main(["deploy", str(shipped), "--feedback", "0.75", "--time-smooth", "0.3", "--reason", "in time"]) == 0
+    assert recorded_smooth(shipped) == (0.0, 0.3)
+    assert main(["eval", "--model", str(shipped), "--positions", "C", "--trials", "1", "--steps", "3", "--speed", "3",
+                 "--out", str(tmp_path / "eval")]) == 0
+    result = json.loads((tmp_path / "eval" / "sarnn.json").read_text())
+    assert (result["feedback"], result["time_smooth"]) == (0.75, 0.3)
+    assert abs(result["smooth"] - 0.3 ** (1 / 3)) < 1e-15
 
 
 def test_ship_records_the_joints_its_blend_takes_for_eval(tmp_path, capsys):
@@ -142,7 +176,7 @@ def test_ship_records_the_joints_its_blend_takes_for_eval(tmp_path, capsys):
     assert recorded_blend(out.with_suffix(".safetensors")) == (0.75, None)
     assert main(["deploy", str(out.with_suffix(".safetensors")), "--feedback", "0.75", "--smooth", "0.5",
                  "--reason", "smoothed"]) == 0
-    assert recorded_smooth(out.with_suffix(".safetensors")) == 0.5
+    assert recorded_smooth(out.with_suffix(".safetensors")) == (0.5, 0.0)
 
 
 @pytest.mark.parametrize("backend", ["rust", "torch"])
@@ -170,6 +204,20 @@ class _Recorder:
     def act(self, image, joints):
         self.inputs.append(joints.copy())
         return joints + 1.0, np.zeros(10)
+
+
+class _Constant:
+    """A policy that commands `value` on every joint."""
+    name = "constant"
+
+    def __init__(self, value):
+        self.value = value
+
+    def reset(self):
+        pass
+
+    def act(self, image, joints):
+        return np.full(8, self.value), np.zeros(10)
 
 
 @pytest.mark.parametrize("share, joints", [(0.5, (7,)), (0.25, None), (1.0, (0, 7))])

@@ -169,7 +169,7 @@ def on_grid(grid: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
 def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: torch.Tensor, partner_joints: torch.Tensor,
                   share: float, gen: torch.Generator, joint_spread: float = 0.0, beyond: float = 0.0,
                   grid: torch.Tensor | None = None, unsure: torch.Tensor | None = None, drift: float = 0.0,
-                  drift_steps: torch.Tensor | None = None
+                  drift_steps: torch.Tensor | None = None, unsure_rule: str = "share"
                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """(B, T, 2k) points and (B, T, D) joints of B windows, each with probability `share` replaced by
     lambda * itself + (1 - lambda) * its partner window (the same steps of another lesson), lambda ~ U(0, 1) per
@@ -179,7 +179,8 @@ def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: to
     targets stay at lambda (TrainConfig.mix_joint_spread; zero without). With `grid` (B, T, G, D), each window's
     mixes with its partner where the hand is (TrainConfig.mix_space "hand"), the joints at lambda are read from it
     (on_grid) instead of mixed linearly. With `unsure` (B, T, 2k) bool, the point coordinates it marks in a mixed
-    window are mixed at a share of their own, U(0, 1) per window (TrainConfig.mix_unsure_points). With `drift` and
+    window are mixed at a share of their own, U(0, 1) per window (TrainConfig.mix_unsure_points), or with `unsure_rule`
+    "pick" are its own lesson's with probability lambda, else its partner's (TrainConfig.mix_unsure_rule). With `drift` and
     `drift_steps` (B, T) bool, a mixed window's input points and joints at the steps marked lie at lambda + delta,
     delta ~ N(0, drift) per window (added to the joints' spread share), while its targets stay at lambda: a hand
     drifted along the stack's line, to be brought back (TrainConfig.mix_drift). Without them no draw is made."""
@@ -208,6 +209,7 @@ def mixed_lessons(points: torch.Tensor, joints: torch.Tensor, partner_points: to
         offset = torch.where(marked, joints_at((input_weight + delta).clamp(-beyond, 1.0 + beyond)) - at_weight, offset)
         w = torch.where(marked, (weight + delta).clamp(-beyond, 1.0 + beyond)[:, None, None], w)
     if unsure is not None:
-        own = torch.where(mixed, torch.rand(b, generator=gen), weight)[:, None, None]
+        draw = torch.rand(b, generator=gen)
+        own = torch.where(mixed, (draw < weight).to(weight.dtype) if unsure_rule == "pick" else draw, weight)[:, None, None]
         w = torch.where(unsure, own, w)
     return w * points + (1 - w) * partner_points, at_weight, mixed, offset

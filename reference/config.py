@@ -251,6 +251,12 @@ class TrainConfig:
     # position the camera's points are then not the lessons' mix (at the second and third grasps the vision attends
     # to other things at each taught position), and the core is to carry the position through (0: none).
     mix_unsure_points: float = 0.0
+    # How a mixed window reads its unsure point coordinates: "share" (a share U(0, 1) of its own, per window) or
+    # "pick" (its own lesson's with probability lambda, else its partner's, per window). An attention point that
+    # jumps away from the stack (at C's third grasp the borrowed vision's read points sit at the image's corner for
+    # 30 steps, at A and E they do not) is an event, not a place: a share of it puts the point where no camera frame
+    # between the lessons does, a pick puts it where one of them does (README, thirty-ninth sitting).
+    mix_unsure_rule: Literal["share", "pick"] = "share"
     # With a mix, the spread (in shares of the gap between the two lessons) of a drift along the stack's line: from
     # step mix_drift_from of the lesson on, and after the window's burn-in (which shows the core the lesson undrifted)
     # unless that burn-in starts at the lesson's first step (it then shows the undrifted reach),
@@ -334,6 +340,9 @@ class TrainConfig:
         if self.mix_unsure_points < 0 or (self.mix_unsure_points and not self.mix):
             raise ValueError(f"TrainConfig.mix_unsure_points: {self.mix_unsure_points} is negative or there is no mix "
                              f"(mix {self.mix})")
+        if self.mix_unsure_rule not in ("share", "pick") or (self.mix_unsure_rule == "pick" and not self.mix_unsure_points):
+            raise ValueError(f"TrainConfig.mix_unsure_rule: {self.mix_unsure_rule!r}, expected 'share' or 'pick' "
+                             f"('pick' with mix_unsure_points, here {self.mix_unsure_points})")
         if self.mix_drift < 0 or (self.mix_drift and not self.mix) or self.mix_drift_from < 0:
             raise ValueError(f"TrainConfig.mix_drift: {self.mix_drift} is negative or there is no mix (mix {self.mix}), "
                              f"or mix_drift_from {self.mix_drift_from} is negative")

@@ -751,7 +751,8 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
                                                                   cfg.mix_joint_spread, cfg.mix_beyond, grid,
                                                                   None if unsure is None else unsure[span],
                                                                   cfg.mix_drift,
-                                                                  drift_steps(span, warm, cfg) if cfg.mix_drift else None)
+                                                                  drift_steps(span, warm, cfg) if cfg.mix_drift else None,
+                                                                  cfg.mix_unsure_rule)
                     if cfg.mix_feedback is not None:
                         window_feedback = mixed_window_feedback(feedback, mixed, cfg.mix_feedback * feedback_ramp(epoch, cfg),
                                                                  d).to(device)

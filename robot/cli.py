@@ -58,7 +58,7 @@ def _train(args: argparse.Namespace) -> None:
                  init_from=args.init_from, ema=args.ema, grad_clip=args.grad_clip, point_shift=args.point_shift, mix=args.mix,
                  mix_feedback=args.mix_feedback, mix_joint_spread=args.mix_joint_spread,
                  start_windows=args.start_windows, mix_beyond=args.mix_beyond, mix_space=args.mix_space,
-                 mix_unsure_points=args.mix_unsure_points,
+                 mix_unsure_points=args.mix_unsure_points, mix_unsure_rule=args.mix_unsure_rule,
                  mix_drift=args.mix_drift, mix_drift_from=args.mix_drift_from,
                  point_glitch=args.point_glitch, point_drop=args.point_drop, point_loss_weight=args.point_loss_weight,
                  joint_shift=args.joint_shift,
@@ -575,6 +575,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "this ([0, 1] image scale) from its neighbours' mean, the mixed windows read the points at a share "
                    "U(0, 1) of their own, the joints at lambda: the core carries the position through the steps at "
                    "which the points do not move with the stack (0: none, the default; needs a lesson between two)")
+    p.add_argument("--mix-unsure-rule", choices=("share", "pick"), help="with --mix-unsure-points, how a mixed "
+                   "window reads those points: a share U(0, 1) of its own (share, the default) or its own lesson's "
+                   "with probability lambda, else its partner's (pick: a point that jumps off the stack is an event, "
+                   "not a place to blend)")
     p.add_argument("--mix-drift", type=float, help="with --mix, from step --mix-drift-from on, a mixed window's input "
                    "points and joints at lambda + N(0, D) per window, its targets at lambda: a hand drifted along the "
                    "stack's line, to be brought back to where the reach saw the stack (0: none, the default)")

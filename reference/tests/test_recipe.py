@@ -210,6 +210,33 @@ def test_unsure_point_steps_read_a_share_of_their_own_and_the_rest_stay_at_lambd
     assert own.min() >= -1e-4 and own.max() <= 1 + 1e-4
 
 
+def test_unsure_points_picked_are_one_lessons_with_the_probability_of_its_share():
+    data = torch.Generator().manual_seed(6)
+    points, joints = torch.rand(4000, 4, 2, generator=data), torch.rand(4000, 4, 3, generator=data)
+    partner_points, partner_joints = torch.rand(4000, 4, 2, generator=data), torch.rand(4000, 4, 3, generator=data)
+    unsure = torch.tensor([[False, False], [True, True], [False, False], [True, True]]).expand(4000, -1, -1)
+    mixed_points, mixed_joints, mixed, _ = mixed_lessons(points, joints, partner_points, partner_joints, 1.0,
+                                                         torch.Generator().manual_seed(0), beyond=0.25, unsure=unsure,
+                                                         unsure_rule="pick")
+    apart = joints - partner_joints
+    weight = ((mixed_joints - partner_joints) * apart).sum(dim=(1, 2)) / (apart ** 2).sum(dim=(1, 2))
+    own = (mixed_points[:, [1, 3]] == points[:, [1, 3]]).all(dim=(1, 2))
+    partner = (mixed_points[:, [1, 3]] == partner_points[:, [1, 3]]).all(dim=(1, 2))
+    assert bool((own ^ partner).all())  # each window's unsure steps are one lesson's points, not a blend
+    assert torch.allclose(mixed_points[:, [0, 2]], weight[:, None, None] * points[:, [0, 2]]
+                          + (1 - weight[:, None, None]) * partner_points[:, [0, 2]], atol=1e-4)  # sure: at lambda
+    for low, high in ((-0.25, 0.0), (0.2, 0.4), (0.6, 0.8), (1.0, 1.25)):  # own lesson's with probability lambda
+        band = (weight > low) & (weight < high)
+        assert abs(own[band].float().mean().item() - min(max((low + high) / 2, 0.0), 1.0)) < 0.06
+
+
+def test_the_pick_rule_needs_unsure_points():
+    with pytest.raises(ValueError, match="mix_unsure_rule"):
+        TrainConfig(mix=0.5, mix_unsure_rule="pick")
+    with pytest.raises(ValueError, match="mix_unsure_rule"):
+        TrainConfig(mix=0.5, mix_unsure_points=0.1, mix_unsure_rule="nearest")
+
+
 def test_a_drift_moves_the_inputs_of_mixed_windows_at_its_steps_and_leaves_their_targets_at_lambda():
     data = torch.Generator().manual_seed(7)
     points, joints = torch.rand(2000, 4, 2, generator=data), torch.rand(2000, 4, 3, generator=data)

@@ -191,11 +191,17 @@ def test_a_hand_mix_takes_its_joints_from_the_grid_and_its_points_linearly():
         assert (path - inputs[k]).abs().amax(dim=(1, 2)).min().item() < 2e-3
 
 
-def test_unsure_point_steps_read_a_share_of_their_own_and_the_rest_stay_at_lambda():
+def _lessons_with_unsure_steps(n: int):
+    """n random windows of 4 steps and their partners; steps 1 and 3 of the points are unsure."""
     data = torch.Generator().manual_seed(6)
-    points, joints = torch.rand(500, 4, 2, generator=data), torch.rand(500, 4, 3, generator=data)
-    partner_points, partner_joints = torch.rand(500, 4, 2, generator=data), torch.rand(500, 4, 3, generator=data)
-    unsure = torch.tensor([[False, False], [True, True], [False, False], [True, True]]).expand(500, -1, -1)
+    points, joints = torch.rand(n, 4, 2, generator=data), torch.rand(n, 4, 3, generator=data)
+    partner_points, partner_joints = torch.rand(n, 4, 2, generator=data), torch.rand(n, 4, 3, generator=data)
+    unsure = torch.tensor([[False, False], [True, True], [False, False], [True, True]]).expand(n, -1, -1)
+    return points, joints, partner_points, partner_joints, unsure
+
+
+def test_unsure_point_steps_read_a_share_of_their_own_and_the_rest_stay_at_lambda():
+    points, joints, partner_points, partner_joints, unsure = _lessons_with_unsure_steps(500)
     mixed_points, mixed_joints, mixed, _ = mixed_lessons(points, joints, partner_points, partner_joints, 1.0,
                                                          torch.Generator().manual_seed(0), unsure=unsure)
     share = lambda x, steps: ((x - partner_points) * (points - partner_points))[:, steps].sum(dim=(1, 2)) / \
@@ -211,10 +217,7 @@ def test_unsure_point_steps_read_a_share_of_their_own_and_the_rest_stay_at_lambd
 
 
 def test_unsure_points_picked_are_one_lessons_with_the_probability_of_its_share():
-    data = torch.Generator().manual_seed(6)
-    points, joints = torch.rand(4000, 4, 2, generator=data), torch.rand(4000, 4, 3, generator=data)
-    partner_points, partner_joints = torch.rand(4000, 4, 2, generator=data), torch.rand(4000, 4, 3, generator=data)
-    unsure = torch.tensor([[False, False], [True, True], [False, False], [True, True]]).expand(4000, -1, -1)
+    points, joints, partner_points, partner_joints, unsure = _lessons_with_unsure_steps(4000)
     mixed_points, mixed_joints, mixed, _ = mixed_lessons(points, joints, partner_points, partner_joints, 1.0,
                                                          torch.Generator().manual_seed(0), beyond=0.25, unsure=unsure,
                                                          unsure_rule="pick")

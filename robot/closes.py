@@ -53,16 +53,19 @@ def trial_places(hand: np.ndarray, fingers: np.ndarray, places_y: list[float]) -
 
 def position_closes(trials: TrialSet, hands: np.ndarray) -> list[dict]:
     """Every trial of one model at one position, `hands` (trials, T, 3) being the FK of its measured joints; the
-    stack's Y is the position's and the places' are its pyramid's (robot.scene.Layout; the jitter is not recorded)."""
+    stack's Y is the position's and the places' are its pyramid's (robot.scene.Layout), the jitter left out: where
+    the file records it, each trial's stack offset (mm) comes beside them."""
     if trials.position not in POSITIONS:
         raise ValueError(f"trials of {trials.model}: position {trials.position!r} is none of {sorted(POSITIONS)}")
     window = max(1, int(round(SINK_WINDOW_S * trials.rate_hz)))
     success = trials.success if trials.success is not None else [None] * len(hands)
+    offsets = trials.stack_offset if trials.stack_offset is not None else [None] * len(hands)
     places_y = [float(place[1]) for place in Layout().pyramid(trials.position)]
     return [{"success": None if ok is None else bool(ok),
              "closes": trial_closes(hand, joints[:, FINGER], POSITIONS[trials.position], window),
-             "releases": trial_places(hand, joints[:, FINGER], places_y)}
-            for hand, joints, ok in zip(hands, trials.measured, success)]
+             "releases": trial_places(hand, joints[:, FINGER], places_y),
+             "stack_offset_mm": None if offset is None else [round(float(v) * 1000, 1) for v in offset]}
+            for hand, joints, ok, offset in zip(hands, trials.measured, success, offsets)]
 
 
 def _mean_sd(values: list[float]) -> str:
@@ -85,9 +88,10 @@ def summary(trials: list[dict]) -> list[str]:
 def markdown(report: dict[str, dict[str, list[dict]]]) -> str:
     """One row per trial: stacked, then each close as dY / Z / sink in mm."""
     lines = ["Closes (the measured fingers falling below 36 mm from 38 mm or wider): the hand's Y minus the stack's "
-             "position (its 3 mm jitter not known here), its height, and how far it went on down within "
+             "position (its jitter left out), its height, and how far it went on down within "
              f"{SINK_WINDOW_S:g} s, mm (dY / Z / sink). Releases (the fingers opening to 38 mm from a grasp): the "
-             "hand's Y minus that of the pyramid's place of the same rank (the two bottom cups', then the top's), mm.",
+             "hand's Y minus that of the pyramid's place of the same rank (the two bottom cups', then the top's), mm. "
+             "Stack: where the trial's jitter put the stack, X and Y from its position, mm (where the file says).",
              ""]
     for model, positions in report.items():
         columns = [f"{name} {k + 1} dY" for _, name, count in SUMMARY for k in range(count)]
@@ -97,11 +101,14 @@ def markdown(report: dict[str, dict[str, list[dict]]]) -> str:
         lines.append("")
         for position, trials in positions.items():
             lines += [f"**{model} at {position}**", "",
-                      "| trial | stacked | closes: dY / Z / sink (mm) | releases: dY (mm) |", "|---|---|---|---|"]
+                      "| trial | stacked | closes: dY / Z / sink (mm) | releases: dY (mm) | stack: dX, dY (mm) |",
+                      "|---|---|---|---|---|"]
             for k, t in enumerate(trials):
                 cells = "; ".join(f"{c['dy_mm']:+.0f} / {c['z_mm']:.0f} / {c['sink_mm']:.1f}" for c in t["closes"])
                 lets_go = "; ".join(f"{r['dy_mm']:+.0f}" for r in t["releases"])
                 stacked = "" if t["success"] is None else ("yes" if t["success"] else "no")
-                lines.append(f"| {k} | {stacked} | {cells} | {lets_go} |")
+                offset = t.get("stack_offset_mm")
+                stack = "" if offset is None else f"{offset[0]:+.1f}, {offset[1]:+.1f}"
+                lines.append(f"| {k} | {stacked} | {cells} | {lets_go} | {stack} |")
             lines.append("")
     return "\n".join(lines)

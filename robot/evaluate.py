@@ -223,6 +223,7 @@ class Trial:
     frames: list[np.ndarray] = field(default_factory=list)
     latencies: np.ndarray = field(default_factory=lambda: np.empty(0))
     held: np.ndarray = field(default_factory=lambda: np.empty(0, int))  # (steps,) cup in the hand after each step, -1: none
+    stack_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))  # X, Y (m): where the jitter put the stack
 
 
 def run_trial(task: StackingTask, agent, position: str, trial: int, config: EvalConfig, keep_frames: bool = False) -> Trial:
@@ -249,7 +250,7 @@ def run_trial(task: StackingTask, agent, position: str, trial: int, config: Eval
     carried = [f"cup{cup} with cup{held}" for cup, held in sorted(task.carried)]
     return Trial(outcome.success, outcome.reason, len(task.grasped), carried, float(task.sunk.max() * 1e3),
                  np.array(commanded), np.array(measured),
-                 np.array(points), frames, np.array(latencies), np.array(held))
+                 np.array(points), frames, np.array(latencies), np.array(held), task.stack_offset)
 
 
 def evaluate(model_path: str | Path, backend: str, out: str | Path, config: EvalConfig = EvalConfig(),
@@ -281,12 +282,14 @@ def evaluate(model_path: str | Path, backend: str, out: str | Path, config: Eval
                 "taught": position in TAUGHT, "success_rate": float(np.mean(successes)), "successes": successes,
                 "reasons": [t.reason for t in trials], "cups_grasped": [t.cups_grasped for t in trials],
                 "carried": [t.carried for t in trials], "sunk_mm": [t.sunk_mm for t in trials],
+                "stack_offset_mm": [[round(float(v) * 1e3, 3) for v in t.stack_offset] for t in trials],
                 "latency_ms": [{"p50": float(np.percentile(t.latencies, 50) * 1e3),
                                 "p99": float(np.percentile(t.latencies, 99) * 1e3)} for t in trials]}
             write_trials(out / "trajectories", TrialSet(agent.name, position, np.stack([t.commanded for t in trials]),
                                                         np.stack([t.measured for t in trials]), arm_joint_names(),
                                                         np.array(successes), config.rate_hz * config.speed,
-                                                        np.stack([t.points for t in trials])))
+                                                        np.stack([t.points for t in trials]),
+                                                        np.stack([t.stack_offset for t in trials])))
             if position == "C":
                 write_attention_gif(trials[0], out / f"{agent.name}_C.gif")
     finally:

@@ -180,10 +180,10 @@ def cup_qpos(model: mujoco.MjModel, index: int) -> slice:
 
 
 def reset(model: mujoco.MjModel, data: mujoco.MjData, position: str, arm_q: np.ndarray, layout: Layout = Layout(),
-          jitter: float = 0.0, rng: np.random.Generator | None = None, offset: np.ndarray | None = None) -> None:
+          jitter: float = 0.0, rng: np.random.Generator | None = None, offset: np.ndarray | None = None) -> np.ndarray:
     """Arm at `arm_q` (8 values, the dataset's joints), the three cups nested at `position` (cup0 at the bottom),
     the stack moved by `offset` (X, Y in metres) and by up to `jitter` metres in X and Y, then settled for 0.2 s
-    with the arm held."""
+    with the arm held. Returns the stack's displacement from `position` (X, Y in metres), offset and jitter."""
     mujoco.mj_resetData(model, data)
     for name, value in zip(arm_joint_names(), arm_q):
         joint = model.joint(name)
@@ -198,3 +198,4 @@ def reset(model: mujoco.MjModel, data: mujoco.MjData, position: str, arm_q: np.n
     for i in range(len(CUP_COLOURS)):
         data.qpos[cup_qpos(model, i)] = [*(base + [0.0, 0.0, i * layout.cup.nest_step]), 1.0, 0.0, 0.0, 0.0]
     mujoco.mj_forward(model, data)
+    return moved[:2].copy()

@@ -87,7 +87,7 @@ class StackingTask:
 
     def reset(self, position: str, arm_q: np.ndarray, jitter: float = 0.0, rng: np.random.Generator | None = None,
               offset: np.ndarray | None = None) -> None:
-        reset(self.model, self.data, position, arm_q, self.layout, jitter, rng, offset)
+        self.stack_offset = reset(self.model, self.data, position, arm_q, self.layout, jitter, rng, offset)
         self.data.eq_active[self.welds] = 0
         self.held = None
         self.grasped: set[int] = set()  # every cup attached since reset: how far a failed trial got

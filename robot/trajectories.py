@@ -6,6 +6,7 @@ One file per model and start position, `DIR/<model>/<position>.npz`, holding
     joint_names  str (D,)              URDF joint name of each column
     success      bool (trials,)        task outcome per trial (optional)
     points       float (trials, T, 2k) the model's attention points, [x, y] in [0, 1] (optional)
+    stack_offset float (trials, 2)     where the trial's jitter put the stack, X and Y from its position, m (optional)
     rate_hz      float                 model steps per second
 """
 
@@ -31,6 +32,7 @@ class TrialSet:
     success: np.ndarray | None
     rate_hz: float
     points: np.ndarray | None = None
+    stack_offset: np.ndarray | None = None
 
 
 def write_trials(root: str | Path, trials: TrialSet) -> Path:
@@ -43,6 +45,8 @@ def write_trials(root: str | Path, trials: TrialSet) -> Path:
         arrays["success"] = trials.success
     if trials.points is not None:
         arrays["points"] = trials.points
+    if trials.stack_offset is not None:
+        arrays["stack_offset"] = trials.stack_offset
     tmp = path.with_name(path.stem + ".tmp.npz")
     np.savez(tmp, **arrays)
     tmp.replace(path)  # never leave half a file behind
@@ -75,7 +79,10 @@ def read_trials(path: str | Path) -> TrialSet:
     points = arrays.get("points")
     if points is not None and (points.ndim != 3 or points.shape[:2] != commanded.shape[:2] or points.shape[2] % 2):
         fail(f"points must be (trials, T, 2k) beside commanded {commanded.shape}, got shape {points.shape}")
-    for key, a in (("commanded", commanded), ("measured", measured), ("points", points)):
+    stack_offset = arrays.get("stack_offset")
+    if stack_offset is not None and stack_offset.shape != (commanded.shape[0], 2):
+        fail(f"stack_offset has shape {stack_offset.shape}, expected ({commanded.shape[0]}, 2)")
+    for key, a in (("commanded", commanded), ("measured", measured), ("points", points), ("stack_offset", stack_offset)):
         if a is not None and not np.isfinite(a).all():
             fail(f"{key} holds NaN or infinite values")
     success = arrays.get("success")
@@ -84,7 +91,8 @@ def read_trials(path: str | Path) -> TrialSet:
     return TrialSet(path.parent.name, path.stem, commanded.astype(np.float64),
                     None if measured is None else measured.astype(np.float64), names,
                     None if success is None else success.astype(bool), float(arrays["rate_hz"]),
-                    None if points is None else points.astype(np.float64))
+                    None if points is None else points.astype(np.float64),
+                    None if stack_offset is None else stack_offset.astype(np.float64))
 
 
 def find_trials(root: str | Path) -> list[Path]:

@@ -54,11 +54,13 @@ def test_closes_follow_the_hand_by_independent_kinematics():
 def test_the_summary_gives_each_close_and_release_over_the_trials():
     close = lambda dy: {"dy_mm": dy, "z_mm": 100.0, "sink_mm": 0.0}
     trials = [{"success": True, "closes": [close(2.0), close(10.0)], "releases": [{"dy_mm": -4.0}]},
-              {"success": False, "closes": [close(4.0)], "releases": [{"dy_mm": 6.0}, {"dy_mm": 1.0}]}]
+              {"success": False, "closes": [close(4.0)], "releases": [{"dy_mm": 6.0}, {"dy_mm": 1.0}],
+               "stack_offset_mm": [1.5, -2.0]}]
     assert summary(trials) == ["50", "+3 ± 1", "+10 ± 0", "", "+1 ± 5", "+1 ± 0"]
     text = markdown({"m": {"B": trials}})
     assert "| B | 50 | +3 ± 1 | +10 ± 0 |  | +1 ± 5 | +1 ± 0 |" in text
-    assert "| 1 | no | +4 / 100 / 0.0 | +6; +1 |" in text
+    assert "| 0 | yes | +2 / 100 / 0.0; +10 / 100 / 0.0 | -4 |  |" in text  # a file without the stack's offset
+    assert "| 1 | no | +4 / 100 / 0.0 | +6; +1 | +1.5, -2.0 |" in text
 
 
 def test_a_position_off_the_line_is_refused():

@@ -61,6 +61,10 @@ def test_evaluate_writes_table_trajectories_and_gif(artifacts, tmp_path):
     assert all(s >= 0 for s in on_disk["positions"]["C"]["sunk_mm"])
     trials = read_trials(tmp_path / "trajectories" / "sarnn" / "C.npz")
     assert trials.commanded.shape == (2, 30, 8) and trials.rate_hz == 30.0
+    # each trial's stack offset, in the file and the record alike, is a jitter inside the evaluation's 3 mm
+    offsets = np.array(on_disk["positions"]["C"]["stack_offset_mm"])
+    np.testing.assert_allclose(trials.stack_offset * 1e3, offsets, atol=1e-3)
+    assert offsets.shape == (2, 2) and np.all(np.abs(offsets) <= 3) and not np.allclose(offsets[0], offsets[1])
     assert trials.points.shape[:2] == (2, 30) and trials.points.shape[2] % 2 == 0
     assert ((trials.points >= 0) & (trials.points <= 1)).all()  # [x, y] over the attention map, as the gif draws them
     assert (tmp_path / "sarnn_C.gif").stat().st_size > 1000

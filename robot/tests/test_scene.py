@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robot.scene import CAMERA, build_model, cup_qpos, mujoco, reset
+from robot.scene import CAMERA, Layout, build_model, cup_qpos, mujoco, reset
 from robot.servo import Servo
 from robot.synthetic import nominal_path
 from robot.teacher import HOME
@@ -31,6 +31,17 @@ def test_nested_cups_settle_and_stay(model):
     np.testing.assert_allclose(later, settled, atol=1e-3)
     assert np.all(np.diff(later[:, 2]) > 0.01), f"cups should sit on one another, heights {later[:, 2]}"
     np.testing.assert_allclose(later[:, :2], [[0.5, 0.0]] * 3, atol=3e-3)
+
+
+@pytest.mark.parametrize("offset", [None, np.array([0.004, -0.01])])
+def test_reset_returns_where_the_stack_went(model, offset):
+    data = mujoco.MjData(model)
+    moved = reset(model, data, "D", HOME, jitter=0.003, rng=np.random.default_rng(7), offset=offset)
+    # every cup of the stack, read back from the simulator, against the layout's D and the returned displacement
+    cups = np.array([data.qpos[cup_qpos(model, i)][:2] for i in range(3)])
+    np.testing.assert_allclose(cups - Layout().start("D")[:2], [moved] * 3, atol=1e-12)
+    jitter = moved - (0 if offset is None else offset)
+    assert np.all(np.abs(jitter) <= 0.003) and np.all(jitter != 0)
 
 
 def render(model, position: str, seed: int) -> np.ndarray:

@@ -84,6 +84,10 @@ def test_bad_trajectory_files_are_refused_naming_the_file(tmp_path):
              points=np.zeros((3, 4, 8)))
     with pytest.raises(TrajectoryError, match=r"A.npz: points must be \(trials, T, 2k\)"):
         read_trials(path)
+    np.savez(path, commanded=np.zeros((3, 5, 2)), joint_names=np.array(["a", "b"]), rate_hz=10.0,
+             stack_offset=np.zeros((2, 2)))
+    with pytest.raises(TrajectoryError, match=r"A.npz: stack_offset has shape \(2, 2\), expected \(3, 2\)"):
+        read_trials(path)
     np.savez(path, joint_names=np.array(["a", "b"]), rate_hz=10.0)
     with pytest.raises(TrajectoryError, match="commanded is missing"):
         read_trials(path)

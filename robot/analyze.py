@@ -33,7 +33,8 @@ def _model_order(models) -> list[str]:
 def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_URDF, frame: str = HAND_FRAME,
             source: str = "commanded", progress: bool = True, lesson: str | Path | None = None) -> dict:
     """Each trial's closes (robot.closes) as closes.json and closes.md; with `lesson` (the dataset the models
-    learned), also each trial's releases against the lesson's (robot.releases) as releases.json and releases.md."""
+    learned), also each trial's releases against the lesson's (robot.releases) as releases.json and releases.md;
+    where the files record where the stack stood, stack_offsets.png: each trial's outcome at its stack's offset."""
     import hsarnn
 
     from . import closes as closing
@@ -50,6 +51,7 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
     releases: dict[str, dict[str, list[dict]]] = defaultdict(dict)
     grasps: dict[str, dict[str, list[dict]]] = defaultdict(dict)
     lesson_hands: dict[str, np.ndarray] = {}  # position -> (T, 3), computed once per position
+    outcomes: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = defaultdict(dict)  # model -> position -> offsets, success
     for path in tqdm(find_trials(trajectories), desc="analyze", unit="file", disable=not progress):
         trials = read_trials(path)
         entry = {"trials": int(trials.commanded.shape[0]), "steps": int(trials.commanded.shape[1]), "rate_hz": trials.rate_hz}
@@ -65,6 +67,8 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
         if source not in entry:
             raise ValueError(f"{path}: has no {source} joints to plot (--source)")
         hands[trials.position][trials.model] = hand_of[source]
+        if trials.stack_offset is not None and trials.success is not None:
+            outcomes[trials.model][trials.position] = (trials.stack_offset, trials.success)
         results[trials.model][trials.position] = entry
         measured = hand_of.get("measured")
         if measured is not None:
@@ -85,6 +89,8 @@ def analyze(trajectories: str | Path, out: str | Path, urdf: str | Path = ARM_UR
         "table_mm": {m: {p: results[m][p][source]["spread_mm"] for p in positions if p in results[m]} for m in models},
     }
     summary["figures"] = [_plot_position(p, hands[p], out) for p in positions]
+    if outcomes:
+        summary["figures"].append(_plot_stack_offsets(outcomes, out))
     (out / "spread.json").write_text(json.dumps(summary, indent=1) + "\n")
     (out / "spread.md").write_text(markdown_table(summary["table_mm"], positions))
     by_model = {m: dict(sorted(grasps[m].items())) for m in _model_order(grasps)}
@@ -103,6 +109,43 @@ def markdown_table(table_mm: dict[str, dict[str, float]], positions: list[str]) 
         cells = [f"{row[p]:.2f}" if p in row else "-" for p in positions]
         lines.append(f"| {model} | " + " | ".join(cells) + f" | {np.mean(list(row.values())):.2f} |")
     return "hand spread across trials in the YZ plane, mean over time (mm)\n\n" + "\n".join(lines) + "\n"
+
+
+def _plot_stack_offsets(outcomes: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]], out: Path) -> str:
+    """One panel per model and position: each trial at its stack's offset (X, Y, mm), stacked or not, so that an
+    outcome that follows the jitter shows as a boundary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    models = _model_order(outcomes)
+    positions = sorted({p for m in outcomes.values() for p in m})
+    reach = max(float(np.abs(o).max()) for m in outcomes.values() for o, _ in m.values()) * 1e3 + 0.5
+    fig, axes = plt.subplots(len(models), len(positions), figsize=(2.6 * len(positions), 2.7 * len(models)),
+                             sharex=True, sharey=True, squeeze=False, layout="constrained")
+    for row, model in zip(axes, models):
+        for ax, position in zip(row, positions):
+            ax.set_box_aspect(1)
+            if position not in outcomes[model]:
+                ax.set_axis_off()
+                continue
+            offsets, success = outcomes[model][position]
+            mm = offsets * 1e3
+            ax.scatter(*mm[success].T, marker="o", s=22, color="tab:green", label="stacked")
+            ax.scatter(*mm[~success].T, marker="x", s=22, color="tab:red", label="failed")
+            ax.set_title(f"{model} at {position}: {100 * success.mean():.0f}% of {len(success)}", fontsize=9)
+            ax.set_xlim(-reach, reach)
+            ax.set_ylim(-reach, reach)
+    for ax in axes[-1]:
+        ax.set_xlabel("stack dX (mm)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("stack dY (mm)")
+    axes[0][0].legend(loc="best", fontsize=7)
+    path = out / "stack_offsets.png"
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path.name
 
 
 def _plot_position(position: str, hands: dict[str, np.ndarray], out: Path) -> str:

@@ -51,8 +51,9 @@ def test_analyze_writes_numbers_and_figures(tmp_path):
         for position in ("A", "C"):
             commanded = noisy_trials(path, std, trials=30, rng=rng)
             measured = noisy_trials(path, std / 2, trials=30, rng=rng)
+            offsets = rng.uniform(-0.003, 0.003, (30, 2)) if model == "sarnn" else None  # only sarnn's files say
             write_trials(tmp_path / "traj", TrialSet(model, position, commanded, measured, names,
-                                                    np.arange(30) % 3 > 0, 30.0))
+                                                    np.arange(30) % 3 > 0, 30.0, stack_offset=offsets))
     summary = analyze(tmp_path / "traj", tmp_path / "out", progress=False)
     on_disk = json.loads((tmp_path / "out" / "spread.json").read_text())
     assert on_disk["table_mm"] == summary["table_mm"]
@@ -69,6 +70,9 @@ def test_analyze_writes_numbers_and_figures(tmp_path):
     closes = json.loads((tmp_path / "out" / "closes.json").read_text())  # every trial of the measured joints
     assert {m: {p: len(t) for p, t in by.items()} for m, by in closes.items()} == {m: {"A": 30, "C": 30} for m in closes}
     assert sorted(closes) == ["sarnn", "sarnnst"] and "**sarnn at A**" in (tmp_path / "out" / "closes.md").read_text()
+    assert all(len(t["stack_offset_mm"]) == 2 and max(map(abs, t["stack_offset_mm"])) <= 3 for t in closes["sarnn"]["A"])
+    assert all(t["stack_offset_mm"] is None for t in closes["sarnnst"]["C"])
+    assert "stack_offsets.png" in summary["figures"] and (tmp_path / "out" / "stack_offsets.png").stat().st_size > 10_000
 
 
 def test_bad_trajectory_files_are_refused_naming_the_file(tmp_path):

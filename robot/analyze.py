@@ -141,7 +141,7 @@ def _plot_stack_offsets(outcomes: dict[str, dict[str, tuple[np.ndarray, np.ndarr
         ax.set_xlabel("stack dX (mm)")
     for ax in axes[:, 0]:
         ax.set_ylabel("stack dY (mm)")
-    axes[0][0].legend(loc="best", fontsize=7)
+    next(ax for ax in axes.flat if ax.axison).legend(loc="best", fontsize=7)
     path = out / "stack_offsets.png"
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -294,12 +294,19 @@ def start_from(model: DPLModel, artifact_path: str | os.PathLike, joint_bounds: 
     return hashlib.sha256(Path(artifact_path).read_bytes()).hexdigest()
 
 
-def nearest_lessons(joints: torch.Tensor, within: float = 1.5) -> torch.Tensor:
+def nearest_lessons(joints: torch.Tensor, within: float = 1.5, positions: list[str] | None = None) -> torch.Tensor:
     """(N, N) bool: the lessons each lesson may be mixed with (TrainConfig.mix), those whose mean joint distance from
     it is within `within` times its nearest's. A mix of neighbours stays near a motion the task allows (the hand
     of a joint-space midpoint of the lessons at A and C is 2 to 4 mm from the midpoint of their hands), where a mix
-    of the lessons at A and E would stand in for C's own lesson with a hand some 10 mm off it."""
+    of the lessons at A and E would stand in for C's own lesson with a hand some 10 mm off it. With `positions`
+    (one per lesson, dataset.json's), lessons at one position are not each other's neighbours: a mix is between
+    positions, and several lessons at a position give it several neighbours there."""
     distance = (joints[:, None] - joints[None]).abs().mean(dim=(2, 3))
+    if positions is not None:
+        same = torch.tensor([[a == b for b in positions] for a in positions])
+        if same.all(dim=1).any():
+            raise ValueError(f"TrainConfig.mix: every lesson is at {positions[0]!r}; a mix needs two positions")
+        distance[same] = float("inf")
     distance.fill_diagonal_(float("inf"))
     return distance <= within * distance.min(dim=1, keepdim=True).values
 
@@ -701,7 +708,7 @@ def _train(model_config: ModelConfig, data: Dataset | str | os.PathLike, out_dir
     if (cfg.freeze_vision_after or cfg.vision_from) and world > 1:
         raise ValueError("TrainConfig.freeze_vision_after, vision_from: not supported with several processes")
     cache = None  # the frozen encoder's points (point_cache), made when freezing starts
-    neighbours = nearest_lessons(joints_all) if cfg.mix else None
+    neighbours = nearest_lessons(joints_all, positions=dataset.meta.get("positions")) if cfg.mix else None
     grids = hand_mix_grids(mix_table, neighbours, dataset, cfg)
     bar = tqdm(range(start_epoch, cfg.epochs), initial=start_epoch, total=cfg.epochs, desc=model_config.name,
                disable=not progress or rank != 0, unit="epoch", dynamic_ncols=True)

@@ -24,7 +24,7 @@ def _hand_mixes(data, path):
     if not names:
         raise ValueError(f"--mix-space hand: {path}: dataset.json names no joints (joint_names), which the hand's "
                          "kinematics needs")
-    pairs = nearest_lessons(data.joint_tensor()).numpy()  # the pairs train() draws, from the same joints
+    pairs = nearest_lessons(data.joint_tensor(), positions=data.meta.get("positions")).numpy()  # train()'s pairs
     return hand_mix_table(data.joints, pairs, names)
 
 

@@ -439,6 +439,19 @@ def test_lessons_are_mixed_only_with_their_nearest():
     assert set(partners[2::3].tolist()) == {0, 1}
 
 
+def test_lessons_at_one_position_are_mixed_with_the_other_positions_not_each_other():
+    # two lessons at A (joints 0 and 0.1), two at C (1 and 1.2), one at E (3): by joints alone each A lesson's
+    # nearest is the other at A; by position it is C's two (distances 0.9 to 1.2, within 1.5 x the nearest)
+    joints = torch.tensor([0.0, 0.1, 1.0, 1.2, 3.0])[:, None, None].expand(5, 5, 2)
+    assert nearest_lessons(joints)[0].tolist() == [False, True, False, False, False]
+    neighbours = nearest_lessons(joints, positions=["A", "A", "C", "C", "E"])
+    assert neighbours.tolist() == [[False, False, True, True, False], [False, False, True, True, False],
+                                   [True, True, False, False, False], [True, True, False, False, False],
+                                   [False, False, True, True, False]]
+    with pytest.raises(ValueError, match="every lesson is at 'A'"):
+        nearest_lessons(joints[:2], positions=["A", "A"])
+
+
 def test_unsure_points_are_where_a_lesson_leaves_the_mean_of_its_neighbours():
     # three lessons on a line, one point (x, y): the middle one's x is its neighbours' mean except at step 2,
     # where it is 0.1 off; at step 3 its y is 0.03 off, within the tolerance

@@ -389,7 +389,7 @@ def _between(args: argparse.Namespace) -> None:
                 raise ValueError(f"--pairs: {pair.strip()!r} is not two of the lessons {', '.join(positions)} as X:Y")
             pairs.append((positions.index(names[0]), positions.index(names[1])))
     else:
-        near = nearest_lessons(joints)
+        near = nearest_lessons(joints, positions=data.meta.get("positions"))  # the pairs train() mixes
         pairs = [(i, j) for i in range(len(near)) for j in range(i + 1, len(near)) if near[i, j] or near[j, i]]
     shares = [float(s) for s in args.shares.split(",")]
     if any(not 0.0 <= s <= 1.0 for s in shares):

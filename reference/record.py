@@ -141,6 +141,9 @@ def ship(run_dir: str | os.PathLike, out: str | os.PathLike, weights: str = "bes
         export_checkpoint(ckpt, artifact)
     else:
         source = root / f"{weights}.safetensors"
+        # a last check that is also the best is moved to best.safetensors (train keeps one file per check)
+        if weights == "latest" and not source.is_file() and record["weights_epoch"] == best_epoch:
+            source = root / "best.safetensors"
         if not source.is_file():
             raise FileNotFoundError(f"{source}: missing (weights are written by the closed-loop checks, --eval-every)")
         shutil.copyfile(source, artifact)

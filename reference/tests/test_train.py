@@ -190,6 +190,23 @@ def test_closed_loop_check_keeps_the_best_weights_and_resumes_with_them(tiny_dat
         ship(tmp_path, tmp_path / "shipped" / "none", weights="checkpoint")
 
 
+def test_ship_latest_when_the_last_check_is_the_best(tiny_data, tmp_path):
+    """The last check scores best, so its weights live in best.safetensors alone: "latest" ships them."""
+    from reference.artifact import load_artifact
+    from reference.record import ship
+    from reference.train import ClosedLoopCheck
+
+    scores = iter([0.5, 1.0])
+    cfg = TrainConfig(**{**SHORT.__dict__, "epochs": 4})
+    train(_config("sarnn"), tiny_data, tmp_path, cfg, progress=False,
+          closed_loop=ClosedLoopCheck(2, lambda artifact: {"success": next(scores), "cups_grasped": 1.0}))
+    assert not (tmp_path / "latest.safetensors").exists()
+    artifact, record_path = ship(tmp_path, tmp_path / "shipped" / "last", weights="latest")
+    _assert_same_weights(load_artifact(artifact).model.state_dict(),
+                         load_artifact(tmp_path / "best.safetensors").model.state_dict())
+    assert json.loads(record_path.read_text())["weights_epoch"] == 4
+
+
 def test_closed_loop_check_must_report_success(tiny_data, tmp_path):
     from reference.train import ClosedLoopCheck
 

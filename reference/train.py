@@ -255,6 +255,23 @@ def ignore_points(model: DPLModel, optimizer: torch.optim.Adam, cache: torch.Ten
     return columns
 
 
+IDLE_SPREAD = 0.1
+
+
+def idle_points(first_points: torch.Tensor, spread: float = IDLE_SPREAD) -> tuple[int, ...]:
+    """`--ignore-points idle`: the attention points that idle, judged on each lesson's first frame (N, k, 2), where
+    the arm stands at home in every lesson and only the cups' place differs. A point that follows the stack moves
+    about 0.35 between A and E; one that idles on bare table stays within `spread` (the shipped vision's points 2
+    and 4, within 0.07; the twentieth sitting). Needs lessons at different places."""
+    if first_points.ndim != 3 or first_points.shape[-1] != 2:
+        raise ValueError(f"idle_points: expected (lessons, points, 2), got {tuple(first_points.shape)}")
+    extent = torch.cdist(first_points.transpose(0, 1), first_points.transpose(0, 1)).amax(dim=(1, 2))
+    if float(extent.max()) < spread:
+        raise ValueError(f"--ignore-points idle: every attention point stays within {spread} across the "
+                         f"{first_points.shape[0]} lessons' first frames; the lessons must place the cups apart")
+    return tuple(int(p) for p in (extent < spread).nonzero().flatten())
+
+
 VISION_PARTS = ("pos_encoder.", "im_encoder.", "decoder_image.")
 
 

@@ -62,7 +62,7 @@ def _train(args: argparse.Namespace) -> None:
                  mix_drift=args.mix_drift, mix_drift_from=args.mix_drift_from,
                  point_glitch=args.point_glitch, point_drop=args.point_drop, point_loss_weight=args.point_loss_weight,
                  joint_shift=args.joint_shift,
-                 ignored_points=None if args.ignore_points is None else _indices(args.ignore_points),
+                 ignored_points=_ignored_points(args, data),
                  finger_stall=args.finger_stall,
                  hold=args.hold, hold_steps=args.hold_steps, hold_at_rest=args.hold_at_rest or None,
                  action_weight=args.action_weight, finger_st_sigma=args.finger_st_sigma,
@@ -156,6 +156,29 @@ def _indices(text: str) -> tuple[int, ...]:
         return tuple(int(i) for i in text.split(",") if i.strip())
     except ValueError:
         raise ValueError(f"joint indices: {text!r} is not a comma-separated list of integers") from None
+
+
+def _ignored_points(args: argparse.Namespace, data) -> tuple[int, ...] | None:
+    """--ignore-points: indices, or `idle`: the points of the --vision-from donor that idle on the lessons' first
+    frames (reference.train.idle_points), resolved here so that the run's config records the indices."""
+    if args.ignore_points is None:
+        return None
+    if args.ignore_points.strip() != "idle":
+        return _indices(args.ignore_points)
+    if not args.vision_from:
+        raise ValueError("--ignore-points idle: needs --vision-from, the vision whose points are judged")
+    import torch
+
+    from reference.artifact import load_artifact
+    from reference.train import idle_points
+
+    first = torch.from_numpy(data.images[:, 0]).permute(0, 3, 1, 2).float().div_(255.0)
+    with torch.no_grad():
+        points = load_artifact(args.vision_from).model.encode_points(first)
+    idle = idle_points(points.reshape(len(first), -1, 2))
+    print(f"hsarnn train: note: --ignore-points idle: {','.join(map(str, idle)) or 'none'} "
+          f"({args.vision_from}'s points that stay put across the lessons' first frames)", file=sys.stderr)
+    return idle
 
 
 def _named_joints(text: str, flag: str) -> tuple[int, ...]:
@@ -557,7 +580,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "is with this probability per window uniform noise on [0, 1] at every step, the targets unchanged "
                    "(0: none, the default)")
     p.add_argument("--ignore-points", help="while the vision is frozen, attention points (indices, e.g. 2,4) that the "
-                   "core does not read: their input weights zeroed, their mean over the lessons folded into the bias")
+                   "core does not read: their input weights zeroed, their mean over the lessons folded into the bias; "
+                   "`idle`: the --vision-from donor's points that stay within 0.1 across the lessons' first frames")
     p.add_argument("--mix", type=float, help="while the vision is frozen, the share of windows that mix two lessons, "
                    "lambda * one + (1 - lambda) * one of its nearest with lambda ~ U(0, 1), points and joints alike, to "
                    "show the core what lies between its taught positions (0: none, the default; the lessons must "

@@ -13,7 +13,7 @@ from reference.augment import (augment, dropped_points, glitched_points, graysca
                                random_erasing, shift_hue, shifted_joints, shifted_points, stalled_fingers)
 from reference.config import MODEL_NAMES, TrainConfig, named_config
 from reference.model import DPLModel, eipl_init, joint_mask
-from reference.train import ignore_points, load_checkpoint, mixed_window_feedback, train
+from reference.train import idle_points, ignore_points, load_checkpoint, mixed_window_feedback, train
 
 NONE = dict(erasing_p=0.0, brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0, image_noise_std=0.0, joint_noise_std=0.0)
 
@@ -355,6 +355,19 @@ def test_ignored_points_no_longer_move_the_core(name):
     bias = model.core.points_reader.bias_ih.clone()
     ignore_points(model, torch.optim.Adam(model.parameters()), cache, (2, 4))
     assert torch.equal(model.core.points_reader.bias_ih, bias)  # a resumed run folds nothing twice
+
+
+def test_idle_points_are_those_that_stay_put_across_the_lessons_first_frames():
+    # three lessons, four points: one follows the stack along x, one along y, one idles within 0.06, one within 0.12
+    first = torch.tensor([[[0.2, 0.5], [0.5, 0.2], [0.50, 0.50], [0.30, 0.30]],
+                          [[0.4, 0.5], [0.5, 0.4], [0.53, 0.52], [0.38, 0.38]],
+                          [[0.6, 0.5], [0.5, 0.6], [0.48, 0.54], [0.30, 0.42]]])
+    assert idle_points(first) == (2,)
+    assert idle_points(first, spread=0.13) == (2, 3)
+    with pytest.raises(ValueError, match="must place the cups apart"):
+        idle_points(first[:, 2:3])
+    with pytest.raises(ValueError, match="expected"):
+        idle_points(first[0])
 
 
 def test_ignored_points_stay_unread_through_training_frozen_late(tiny_data, tmp_path):

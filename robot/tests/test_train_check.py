@@ -88,3 +88,33 @@ def test_st_sigma_is_refused_for_a_model_without_the_softmax_transformation(tmp_
     assert code == 2
     assert f"{flag}: hsarnn has no Softmax Transformation" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_ignore_points_idle_names_the_shipped_visions_idle_points(tmp_path, capsys):
+    """`--ignore-points idle` on the shipped vision: the first frames at A, C and E, as the camera sees them before
+    the arm moves, make it name points 2 and 4, the two the twentieth sitting found idling on bare table (the
+    shipped models' --ignore-points 2,4); without --vision-from it is refused before training."""
+    import numpy as np
+
+    from reference.data import Dataset
+    from robot.task import StackingTask
+    from robot.teacher import HOME
+
+    task = StackingTask()
+    frames, joints = [], []
+    for position in "ACE":
+        task.reset(position, HOME)
+        image, measured = task.observe()
+        frames.append(np.stack([image] * 2))
+        joints.append(np.stack([measured] * 2))
+    task.close()
+    joints = np.stack(joints).astype(np.float32)
+    bounds = np.stack([joints.min((0, 1)) - 0.5, joints.max((0, 1)) + 0.5]).astype(np.float32)
+    save_dataset(Dataset(np.stack(frames), joints, bounds, {"rate_hz": 10.0, "positions": list("ACE")}), tmp_path / "d")
+    base = ["train", "--model", "sarnn", "--data", str(tmp_path / "d"), "--preset", "quick", "--epochs", "1",
+            "--ignore-points", "idle"]
+    assert main(base + ["--out", str(tmp_path / "refused")]) == 2
+    assert "needs --vision-from" in capsys.readouterr().err
+    assert main(base + ["--out", str(tmp_path / "run"), "--vision-from", "models/hsarnn.safetensors"]) == 0
+    assert "--ignore-points idle: 2,4 " in capsys.readouterr().err
+    assert list(load_checkpoint(tmp_path / "run")["train_config"]["ignored_points"]) == [2, 4]

@@ -67,9 +67,9 @@ class Dataset:
     def image_size(self) -> tuple[int, int]:
         return self.images.shape[2], self.images.shape[3]
 
-    def image_tensor(self) -> torch.Tensor:
-        """(N, T, 3, H, W) float32 in [0, 1]."""
-        return torch.from_numpy(self.images).permute(0, 1, 4, 2, 3).float().div_(255.0)
+    def image_tensor(self, steps: slice = slice(None)) -> torch.Tensor:
+        """(N, T, 3, H, W) float32 in [0, 1], of the steps named (all by default)."""
+        return torch.from_numpy(self.images[:, steps]).permute(0, 1, 4, 2, 3).float().div_(255.0)
 
     def joint_tensor(self) -> torch.Tensor:
         """(N, T, D) float32 normalised to [0, 1]."""

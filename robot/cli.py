@@ -172,7 +172,7 @@ def _ignored_points(args: argparse.Namespace, data) -> tuple[int, ...] | None:
     from reference.artifact import load_artifact
     from reference.train import idle_points
 
-    first = torch.from_numpy(data.images[:, 0]).permute(0, 3, 1, 2).float().div_(255.0)
+    first = data.image_tensor(slice(0, 1))[:, 0]
     with torch.no_grad():
         points = load_artifact(args.vision_from).model.encode_points(first)
     idle = idle_points(points.reshape(len(first), -1, 2))

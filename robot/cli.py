@@ -78,7 +78,8 @@ def _train(args: argparse.Namespace) -> None:
         speeds = tuple(float(k) for k in args.eval_speeds.split(","))
         check = ClosedLoopCheck(args.eval_every,
                                 lambda artifact: _closed_loop(artifact, positions, speeds, args.eval_trials,
-                                                              args.eval_seed, args.eval_feedback, cfg.feedback_joints))
+                                                              args.eval_seed, args.eval_feedback, cfg.feedback_joints,
+                                                              args.eval_time_smooth))
     if int(os.environ.get("RANK", "0")) == 0:
         from reference.record import log_session
 
@@ -107,11 +108,12 @@ def _deploy(args: argparse.Namespace) -> None:
 
 
 def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], trials: int, seed: int = 0,
-                 feedback: float = 0.0, feedback_joints: tuple[int, ...] | None = None) -> dict[str, float]:
-    """`hsarnn eval --seed SEED [--feedback F --feedback-joints J]` of the artifact at each speed on `positions`, each
-    in a process of its own: the simulator's
-    renderer stays out of the training process (there, a MuJoCo renderer created before torch.optim.Adam makes
-    Adam segfault) and the reference package stays free of the simulator."""
+                 feedback: float = 0.0, feedback_joints: tuple[int, ...] | None = None,
+                 time_smooth: float = 0.0) -> dict[str, float]:
+    """`hsarnn eval --seed SEED [--feedback F --feedback-joints J] [--time-smooth S]` of the artifact at each speed
+    on `positions`, each in a process of its own: the simulator's renderer stays out of the training process
+    (there, a MuJoCo renderer created before torch.optim.Adam makes Adam segfault) and the reference package stays
+    free of the simulator."""
     import subprocess
     import tempfile
 
@@ -125,6 +127,8 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
             command += ["--feedback", repr(feedback), "--smooth", "0"]
             if feedback and feedback_joints:  # TrainConfig's () and None both mean every joint, eval's default
                 command += ["--feedback-joints", ",".join(str(j) for j in feedback_joints)]
+            if time_smooth:
+                command += ["--time-smooth", repr(time_smooth)]
             done = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
             if done.returncode != 0:
                 raise RuntimeError(f"closed-loop check at {speed:g}x failed: {done.stderr.strip()[-2000:]}")
@@ -656,6 +660,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-feedback", type=float, default=0.0, help="the checks blend this share of the model's "
                    "previous command into its joint input (`hsarnn eval --feedback`), at the --feedback-joints; "
                    "0: measured joints (the default)")
+    p.add_argument("--eval-time-smooth", type=float, default=0.0, help="the checks keep this share of the previous "
+                   "command per lesson step in the command sent (`hsarnn eval --time-smooth`), to check on the deploy "
+                   "the model is to ship with; 0: the commands as they come (the default)")
     p.set_defaults(func=_train)
 
     p = sub.add_parser("ship", help="a run's best (or latest, or last checkpoint's) weights as OUT.safetensors, "

@@ -50,13 +50,14 @@ def test_an_unknown_check_position_is_refused_before_training(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("feedback, joints, flags", [
-    (0.0, None, ["--feedback", "0.0", "--smooth", "0"]),
-    (0.5, (7,), ["--feedback", "0.5", "--smooth", "0", "--feedback-joints", "7"]),
-    (0.25, None, ["--feedback", "0.25", "--smooth", "0"]),
-    (0.5, (), ["--feedback", "0.5", "--smooth", "0"])])  # TrainConfig's every joint
-def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(tmp_path, monkeypatch, feedback, joints,
-                                                                                flags):
+@pytest.mark.parametrize("feedback, joints, time_smooth, flags", [
+    (0.0, None, 0.0, ["--feedback", "0.0", "--smooth", "0"]),
+    (0.5, (7,), 0.0, ["--feedback", "0.5", "--smooth", "0", "--feedback-joints", "7"]),
+    (0.25, None, 0.0, ["--feedback", "0.25", "--smooth", "0"]),
+    (0.5, (), 0.0, ["--feedback", "0.5", "--smooth", "0"]),  # TrainConfig's every joint
+    (0.75, None, 0.3, ["--feedback", "0.75", "--smooth", "0", "--time-smooth", "0.3"])])  # the shipped HSARNNST's deploy
+def test_closed_loop_check_runs_its_trials_at_the_seed_and_deploy_it_is_given(tmp_path, monkeypatch, feedback, joints,
+                                                                              time_smooth, flags):
     import subprocess
 
     from robot.cli import _closed_loop
@@ -72,7 +73,8 @@ def test_closed_loop_check_runs_its_trials_at_the_seed_and_feedback_it_is_given(
         return subprocess.CompletedProcess(command, 0, "", "")
 
     monkeypatch.setattr(subprocess, "run", fake_eval)
-    metrics = _closed_loop(tmp_path / "m.safetensors", "A", (1.0,), 2, seed=7, feedback=feedback, feedback_joints=joints)
+    metrics = _closed_loop(tmp_path / "m.safetensors", "A", (1.0,), 2, seed=7, feedback=feedback, feedback_joints=joints,
+                           time_smooth=time_smooth)
     (command,) = commands
     assert command[command.index("--seed") + 1] == "7" and command[command.index("--trials") + 1] == "2"
     # named even when 0, so that a record beside the artifact (`recorded_blend`, `recorded_smooth`) never chooses them

@@ -76,6 +76,7 @@ def _train(args: argparse.Namespace) -> None:
         positions = args.eval_positions or ",".join(dict.fromkeys(str(p) for p in data.meta.get("positions", [])))
         positions = _check_positions(positions or "A,C,E")  # before training, not at the first check
         speeds = tuple(float(k) for k in args.eval_speeds.split(","))
+        _check_deploy(args.eval_feedback, args.eval_time_smooth)
         check = ClosedLoopCheck(args.eval_every,
                                 lambda artifact: _closed_loop(artifact, positions, speeds, args.eval_trials,
                                                               args.eval_seed, args.eval_feedback, cfg.feedback_joints,
@@ -141,6 +142,17 @@ def _closed_loop(artifact: Path, positions: str, speeds: tuple[float, ...], tria
     metrics["success"] = sum(metrics[f"success_{k:g}x"] for k in speeds) / len(speeds)
     metrics["cups_grasped"] = sum(metrics[f"cups_grasped_{k:g}x"] for k in speeds) / len(speeds)
     return metrics
+
+
+def _check_deploy(feedback: float, time_smooth: float) -> None:
+    """--eval-feedback and --eval-time-smooth held to `hsarnn eval`'s own rule (EvalConfig) before training, not at
+    the first check."""
+    from .evaluate import EvalConfig
+
+    try:
+        EvalConfig(feedback=feedback, time_smooth=time_smooth)
+    except ValueError as err:
+        raise ValueError(f"--eval-feedback {feedback:g}, --eval-time-smooth {time_smooth:g}: {err}") from None
 
 
 def _check_positions(text: str) -> str:

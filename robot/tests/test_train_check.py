@@ -50,6 +50,17 @@ def test_an_unknown_check_position_is_refused_before_training(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize("flag, value, field", [("--eval-time-smooth", "1.5", "time_smooth"),
+                                                 ("--eval-feedback", "-0.5", "feedback")])
+def test_an_out_of_range_check_deploy_is_refused_before_training(tmp_path, capsys, flag, value, field):
+    save_dataset(synthetic_dataset(sequences=1, steps=20, image_size=64, joint_dim=8, seed=1), tmp_path / "data")
+    code = main(["train", "--model", "sarnn", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run"),
+                 "--preset", "quick", "--epochs", "1", "--eval-every", "1", flag, value])
+    assert code == 2
+    assert f"EvalConfig.{field}: {float(value)} is not in [0, 1" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("feedback, joints, time_smooth, flags", [
     (0.0, None, 0.0, ["--feedback", "0.0", "--smooth", "0"]),
     (0.5, (7,), 0.0, ["--feedback", "0.5", "--smooth", "0", "--feedback-joints", "7"]),
